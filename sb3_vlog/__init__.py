@@ -1,0 +1,13 @@
+"""sb3_vlog: Variational Latent Oracle Guiding (VLOG) for Stable-Baselines3."""
+
+from sb3_vlog.common.oracle import OracleObservationWrapper
+from sb3_vlog.common.torch_layers import MahjongCNN, MinAtarCNN, MLPEncoder
+from sb3_vlog.version import __version__
+
+__all__ = [
+    "MLPEncoder",
+    "MahjongCNN",
+    "MinAtarCNN",
+    "OracleObservationWrapper",
+    "__version__",
+]

@@ -1,0 +1,134 @@
+"""The latent layer of VLOG: diagonal-Gaussian heads, their analytic KL and the adaptive beta.
+
+These are the parts every VLOG algorithm shares whatever its value loss (DQN, QR-DQN, CQL, BC):
+the single place where the KL and the beta rule are computed.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import torch as th
+from torch import nn
+
+LOG_SIGMA_OFFSET = -1.0
+"""Constant added to the log-sigma head, so that sigma starts near e^-1 (the authors' code)."""
+
+
+class DiagGaussian(NamedTuple):
+    """A batch of diagonal Gaussians given by mean and log standard deviation."""
+
+    mean: th.Tensor
+    log_std: th.Tensor
+
+    def rsample(self) -> th.Tensor:
+        """A reparameterised sample ``mean + std * eps`` (gradients flow into both)."""
+        return self.mean + self.log_std.exp() * th.randn_like(self.mean)
+
+
+class GaussianLatentHead(nn.Module):
+    """
+    ``features -> Linear(hidden) + ReLU -> (mu = Linear(hidden, d_z), log_sigma = Linear(hidden, d_z) - 1)``.
+
+    :param features_dim: size of the encoder's output
+    :param hidden_size: the hidden layer size
+    :param latent_dim: d_z
+    """
+
+    def __init__(self, features_dim: int, hidden_size: int, latent_dim: int) -> None:
+        super().__init__()
+        self.hidden = nn.Sequential(nn.Linear(features_dim, hidden_size), nn.ReLU())
+        self.mu = nn.Linear(hidden_size, latent_dim)
+        self.log_sigma = nn.Linear(hidden_size, latent_dim)
+
+    def forward(self, features: th.Tensor) -> DiagGaussian:
+        h = self.hidden(features)
+        return DiagGaussian(self.mu(h), self.log_sigma(h) + LOG_SIGMA_OFFSET)
+
+
+class DeterministicLatentHead(nn.Module):
+    """The Baseline's latent layer: ``features -> Linear(hidden) + ReLU`` (size hidden)."""
+
+    def __init__(self, features_dim: int, hidden_size: int) -> None:
+        super().__init__()
+        self.net = nn.Sequential(nn.Linear(features_dim, hidden_size), nn.ReLU())
+
+    def forward(self, features: th.Tensor) -> th.Tensor:
+        return self.net(features)
+
+
+def gaussian_kl(q: DiagGaussian, p: DiagGaussian) -> th.Tensor:
+    """
+    KL(q || p) of two diagonal Gaussians, summed over the latent dimensions (one value per sample):
+
+    ``sum_i [ log s_p - log s_q + (s_q^2 + (m_q - m_p)^2) / (2 s_p^2) - 1/2 ]``
+
+    :param q: the posterior q(z | x_hat)
+    :param p: the prior p(z | x)
+    :return: a tensor of shape (batch,)
+    """
+    var_ratio = (2.0 * (q.log_std - p.log_std)).exp()  # s_q^2 / s_p^2
+    mean_term = (q.mean - p.mean).pow(2) * (-2.0 * p.log_std).exp()  # (m_q - m_p)^2 / s_p^2
+    return (p.log_std - q.log_std + 0.5 * (var_ratio + mean_term) - 0.5).sum(dim=-1)
+
+
+class AdaptiveBeta(nn.Module):
+    """
+    The KL coefficient beta = exp(log_beta) and its update rule (paper Eq. 3, App. D).
+
+    After each main step, on the same batch, log_beta takes one step of its own Adam on
+
+    ``J_beta = -log_beta * (log10(max(KL, 1e-9)) - log10(KL_target))``
+
+    with the bracket held constant: a KL above the target raises beta, below it lowers it.
+    With ``target_kl=None`` beta stays at ``beta_init``.
+
+    :param beta_init: initial beta (1e-5 in the paper)
+    :param target_kl: KL target (50 in every task of the paper); ``None`` keeps beta fixed
+    :param learning_rate: learning rate of beta's Adam (the paper: the same as the networks')
+    """
+
+    def __init__(self, beta_init: float = 1e-5, target_kl: float | None = 50.0, learning_rate: float = 1e-4) -> None:
+        super().__init__()
+        if not beta_init > 0:
+            raise ValueError(f"beta_init must be > 0 (beta = exp(log_beta)), got {beta_init}.")
+        if target_kl is not None and not target_kl > 0:
+            raise ValueError(f"target_kl must be > 0 or None (fixed beta), got {target_kl}.")
+        self.target_kl = target_kl
+        self.log_beta = nn.Parameter(th.tensor(math.log(beta_init), dtype=th.float32), requires_grad=target_kl is not None)
+        self.optimizer: th.optim.Optimizer | None = (
+            th.optim.Adam([self.log_beta], lr=learning_rate) if target_kl is not None else None
+        )
+
+    @property
+    def adaptive(self) -> bool:
+        """Whether beta adapts to the KL target."""
+        return self.target_kl is not None
+
+    @property
+    def value(self) -> th.Tensor:
+        """beta as a tensor without gradient (a constant inside the main loss)."""
+        return self.log_beta.detach().exp()
+
+    def loss(self, kl: th.Tensor | float) -> th.Tensor:
+        """``J_beta`` for a batch-mean KL (held constant)."""
+        assert self.target_kl is not None
+        kl_value = float(kl)
+        gap = math.log10(max(kl_value, 1e-9)) - math.log10(self.target_kl)
+        return -self.log_beta * gap
+
+    def update(self, kl: th.Tensor | float) -> None:
+        """One step of beta's optimizer towards the KL target (no-op when beta is fixed)."""
+        if self.optimizer is None:
+            return
+        loss = self.loss(kl)
+        self.optimizer.zero_grad()
+        loss.backward()
+        self.optimizer.step()
+
+    def set_learning_rate(self, learning_rate: float) -> None:
+        """Follow the networks' learning-rate schedule."""
+        if self.optimizer is not None:
+            for group in self.optimizer.param_groups:
+                group["lr"] = learning_rate

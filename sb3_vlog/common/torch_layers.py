@@ -1,0 +1,173 @@
+"""Encoders (SB3 features extractors) of the VLOG paper and the shared dueling Q decoder.
+
+Every encoder accepts a :class:`~gymnasium.spaces.Dict` space as well as a single
+:class:`~gymnasium.spaces.Box`: the keys of a Dict are joined in the space's order (stacked along
+the channel axis for the CNNs, flattened and concatenated for the MLP). This is how the posterior
+encoder sees "executor + oracle": for MinAtar the noisy and the clean frame become one image with
+twice the channels; for Mahjong the 93 executor and 18 oracle planes become 111 planes.
+"""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import torch as th
+from gymnasium import spaces
+from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
+from torch import nn
+
+
+def _boxes(observation_space: gym.Space) -> list[tuple[str | None, spaces.Box]]:
+    if isinstance(observation_space, spaces.Dict):
+        items: list[tuple[str | None, spaces.Box]] = []
+        for key, sub in observation_space.spaces.items():
+            if not isinstance(sub, spaces.Box):
+                raise ValueError(f"key {key!r} has space {sub}; this encoder needs Box spaces.")
+            items.append((key, sub))
+        return items
+    if isinstance(observation_space, spaces.Box):
+        return [(None, observation_space)]
+    raise ValueError(f"this encoder needs a Box or a Dict of Box spaces, got {observation_space}.")
+
+
+def _join_channels(observations: th.Tensor | dict[str, th.Tensor], keys: list[str | None]) -> th.Tensor:
+    if isinstance(observations, dict):
+        parts = [observations[k].float() for k in keys if k is not None]
+        return parts[0] if len(parts) == 1 else th.cat(parts, dim=1)
+    return observations.float()
+
+
+def _channels_shape(observation_space: gym.Space, spatial_dims: int, name: str) -> tuple[list[str | None], int, tuple]:
+    """Check that all keys share the trailing (spatial) shape and return the total channel count."""
+    boxes = _boxes(observation_space)
+    spatial = None
+    channels = 0
+    for key, box in boxes:
+        if len(box.shape) != spatial_dims + 1:
+            raise ValueError(
+                f"{name} needs channels-first observations of {spatial_dims + 1} dims, key {key!r} has shape {box.shape}."
+            )
+        if spatial is None:
+            spatial = box.shape[1:]
+        elif box.shape[1:] != spatial:
+            raise ValueError(f"{name}: all keys must share the spatial shape {spatial}, key {key!r} has {box.shape[1:]}.")
+        channels += box.shape[0]
+    assert spatial is not None
+    return [k for k, _ in boxes], channels, tuple(spatial)
+
+
+class MLPEncoder(BaseFeaturesExtractor):
+    """
+    The paper's maze encoder: flatten (and concatenate) the inputs, then ``Linear(in, hidden) + ReLU``.
+
+    :param observation_space: a Box or a Dict of Box spaces
+    :param features_dim: the hidden size (256 in the paper)
+    """
+
+    def __init__(self, observation_space: gym.Space, features_dim: int = 256) -> None:
+        super().__init__(observation_space, features_dim)
+        boxes = _boxes(observation_space)
+        self._keys = [k for k, _ in boxes]
+        n_in = sum(int(th.tensor(box.shape).prod().item()) for _, box in boxes)
+        self.net = nn.Sequential(nn.Linear(n_in, features_dim), nn.ReLU())
+
+    def forward(self, observations: th.Tensor | dict[str, th.Tensor]) -> th.Tensor:
+        if isinstance(observations, dict):
+            flat = [observations[k].float().flatten(1) for k in self._keys if k is not None]
+            x = flat[0] if len(flat) == 1 else th.cat(flat, dim=1)
+        else:
+            x = observations.float().flatten(1)
+        return self.net(x)
+
+
+class MinAtarCNN(BaseFeaturesExtractor):
+    """
+    The paper's MinAtar encoder (channels first, 10x10):
+    ``Conv2d(C,16,3) ReLU, Conv2d(16,32,3) ReLU, Conv2d(32,128,4,stride 2) ReLU, Conv2d(128,256,2) ReLU, Flatten``,
+    which gives 256 features on a 10x10 frame.
+
+    :param observation_space: a channels-first Box or a Dict of them (joined along the channels)
+    """
+
+    def __init__(self, observation_space: gym.Space) -> None:
+        keys, channels, spatial = _channels_shape(observation_space, 2, "MinAtarCNN")
+        cnn = nn.Sequential(
+            nn.Conv2d(channels, 16, 3, 1, 0),
+            nn.ReLU(),
+            nn.Conv2d(16, 32, 3, 1, 0),
+            nn.ReLU(),
+            nn.Conv2d(32, 128, 4, 2, 0),
+            nn.ReLU(),
+            nn.Conv2d(128, 256, 2, 1, 0),
+            nn.ReLU(),
+            nn.Flatten(),
+        )
+        with th.no_grad():
+            n_flat = int(cnn(th.zeros(1, channels, *spatial)).shape[1])
+        super().__init__(observation_space, n_flat)
+        self._keys = keys
+        self.cnn = cnn
+
+    def forward(self, observations: th.Tensor | dict[str, th.Tensor]) -> th.Tensor:
+        return self.cnn(_join_channels(observations, self._keys))
+
+
+class MahjongCNN(BaseFeaturesExtractor):
+    """
+    The paper's Mahjong encoder on (channels x 34 tiles):
+    ``Conv1d(C,64,3,p1), Conv1d(64,64,3,p1)`` (no ReLU between these two), ``ReLU,
+    Conv1d(64,64,3,p1) ReLU, Conv1d(64,32,3,p1) ReLU, Flatten`` -> 32 * 34 = 1088 features.
+
+    :param observation_space: a (channels, 34) Box or a Dict of them (joined along the channels)
+    """
+
+    def __init__(self, observation_space: gym.Space) -> None:
+        keys, channels, spatial = _channels_shape(observation_space, 1, "MahjongCNN")
+        super().__init__(observation_space, 32 * spatial[0])
+        self._keys = keys
+        self.cnn = nn.Sequential(
+            nn.Conv1d(channels, 64, 3, 1, 1),
+            nn.Conv1d(64, 64, 3, 1, 1),
+            nn.ReLU(),
+            nn.Conv1d(64, 64, 3, 1, 1),
+            nn.ReLU(),
+            nn.Conv1d(64, 32, 3, 1, 1),
+            nn.ReLU(),
+            nn.Flatten(),
+        )
+
+    def forward(self, observations: th.Tensor | dict[str, th.Tensor]) -> th.Tensor:
+        return self.cnn(_join_channels(observations, self._keys))
+
+
+class DuelingDecoder(nn.Module):
+    """
+    The Q decoder shared by prior and posterior: ``z -> [Linear(hidden) + ReLU] x len(net_arch)``,
+    then a dueling head ``Q = V + A - mean(A)`` (mean over all actions).
+
+    :param input_dim: size of the latent z
+    :param n_actions: number of discrete actions
+    :param net_arch: hidden layer sizes (the paper: ``[hidden, hidden]``)
+    :param activation_fn: activation between layers
+    """
+
+    def __init__(
+        self,
+        input_dim: int,
+        n_actions: int,
+        net_arch: list[int],
+        activation_fn: type[nn.Module] = nn.ReLU,
+    ) -> None:
+        super().__init__()
+        layers: list[nn.Module] = []
+        last = input_dim
+        for size in net_arch:
+            layers += [nn.Linear(last, size), activation_fn()]
+            last = size
+        self.body = nn.Sequential(*layers)
+        self.value = nn.Linear(last, 1)
+        self.advantage = nn.Linear(last, n_actions)
+
+    def forward(self, z: th.Tensor) -> th.Tensor:
+        h = self.body(z)
+        advantage = self.advantage(h)
+        return self.value(h) + advantage - advantage.mean(dim=1, keepdim=True)

@@ -10,7 +10,7 @@ under :data:`NEXT_ACTION_MASK_KEY` (see ``OracleDQNBase._store_transition``).
 
 from __future__ import annotations
 
-from typing import Any, NamedTuple
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 import torch as th
@@ -18,6 +18,9 @@ from gymnasium import spaces
 from stable_baselines3.common.buffers import DictReplayBuffer
 from stable_baselines3.common.type_aliases import TensorDict
 from stable_baselines3.common.vec_env import VecNormalize
+
+if TYPE_CHECKING:
+    from sb3_vlog.common.compact_buffer import CompactDictReplayBuffer, compact_buffer_supported, is_binary_space
 
 NEXT_ACTION_MASK_KEY = "next_action_mask"
 
@@ -143,3 +146,28 @@ class MaskedDictReplayBuffer(DictReplayBuffer):
             rewards=self.to_torch(self._normalize_reward(self.rewards[batch_inds, env_indices].reshape(-1, 1), env)),
             next_action_masks=masks,
         )
+
+
+
+_COMPACT_NAMES = ("CompactDictReplayBuffer", "compact_buffer_supported", "is_binary_space")
+
+
+def __getattr__(name: str) -> Any:
+    """Re-export the compact buffer (it lives in its own module, which imports this one)."""
+    if name in _COMPACT_NAMES:
+        from sb3_vlog.common import compact_buffer
+
+        return getattr(compact_buffer, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+__all__ = [
+    "NEXT_ACTION_MASK_KEY",
+    "CompactDictReplayBuffer",
+    "MaskedDictReplayBuffer",
+    "OracleReplayBufferSamples",
+    "compact_buffer_supported",
+    "is_binary_space",
+    "n_actions_of",
+    "next_masks_from_infos",
+]

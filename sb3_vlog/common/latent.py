@@ -111,19 +111,18 @@ class AdaptiveBeta(nn.Module):
         """beta as a tensor without gradient (a constant inside the main loss)."""
         return self.log_beta.detach().exp()
 
-    def loss(self, kl: th.Tensor | float) -> th.Tensor:
-        """``J_beta`` for a batch-mean KL (held constant)."""
+    def loss(self, kl: th.Tensor) -> th.Tensor:
+        """``J_beta`` for a batch-mean KL; the bracket is held constant (no gradient into the networks)."""
         assert self.target_kl is not None
-        kl_value = float(kl)
-        gap = math.log10(max(kl_value, 1e-9)) - math.log10(self.target_kl)
+        gap = th.log10(kl.detach().clamp_min(1e-9)) - math.log10(self.target_kl)
         return -self.log_beta * gap
 
-    def update(self, kl: th.Tensor | float) -> None:
+    def update(self, kl: th.Tensor) -> None:
         """One step of beta's optimizer towards the KL target (no-op when beta is fixed)."""
         if self.optimizer is None:
             return
-        loss = self.loss(kl)
-        self.optimizer.zero_grad()
+        loss = self.loss(kl.to(self.log_beta.device))
+        self.optimizer.zero_grad(set_to_none=True)
         loss.backward()
         self.optimizer.step()
 

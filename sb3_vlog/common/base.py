@@ -1,0 +1,291 @@
+"""The algorithm base of every sb3_vlog value-based method (a subclass of SB3's DQN).
+
+It holds what the methods share and nothing of their losses: the Dict observation contract,
+the paper's default hyperparameters, action masks (epsilon-random actions, greedy argmax and the
+stored next-state mask for the bootstrap target), the replay-buffer choice and the gradient step.
+Each method adds its ``train()``: the update rule.
+"""
+
+from __future__ import annotations
+
+from typing import Any, ClassVar, TypeVar
+
+import numpy as np
+import torch as th
+from gymnasium import spaces
+from stable_baselines3.common.buffers import ReplayBuffer
+from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
+from stable_baselines3.dqn import DQN
+
+from sb3_vlog.common.buffers import NEXT_ACTION_MASK_KEY, MaskedDictReplayBuffer
+from sb3_vlog.common.masking import check_action_masks, get_action_masks, is_masking_supported, sample_valid_actions
+from sb3_vlog.common.oracle import DEFAULT_ORACLE_KEYS, ObservationSplit, normalize_oracle_keys
+from sb3_vlog.common.policies import OracleQPolicy
+
+SelfOracleDQNBase = TypeVar("SelfOracleDQNBase", bound="OracleDQNBase")
+
+MASK_AWARE_BUFFERS: tuple[type[ReplayBuffer], ...] = (MaskedDictReplayBuffer,)
+"""Replay buffers that store the next state's action mask (``store_action_masks`` keyword)."""
+
+
+class OracleDQNBase(DQN):
+    """
+    Base of sb3_vlog's DQN-family algorithms, with the VLOG paper's defaults (App. B).
+
+    :param policy: the policy model to use (``"MultiInputPolicy"`` or a policy class)
+    :param env: the environment to learn from: its observation space is a Dict of executor
+        keys and oracle keys (see ``oracle_keys``)
+    :param learning_rate: learning rate of Adam (1e-4), constant or a schedule of the remaining progress
+    :param buffer_size: size of the replay buffer (the paper's replay holds the whole run)
+    :param learning_starts: env steps of uniformly random actions before learning starts (50,000)
+    :param batch_size: minibatch size of each gradient step (128)
+    :param tau: soft-update coefficient of the target network (1 = the paper's hard copy)
+    :param gamma: discount factor (0.995)
+    :param train_freq: update the model every ``train_freq`` steps (4)
+    :param gradient_steps: gradient steps after each rollout (1)
+    :param replay_buffer_class: replay buffer class; ``None`` picks sb3_vlog's buffer that
+        stores next-state action masks
+    :param replay_buffer_kwargs: keyword arguments of the replay buffer
+    :param target_update_interval: env steps between target-network updates (4,000 = 1,000 gradient steps)
+    :param exploration_fraction: fraction of training over which epsilon goes from its initial to its final value
+    :param exploration_initial_eps: initial epsilon (0.1: the paper's constant epsilon)
+    :param exploration_final_eps: final epsilon (0.1)
+    :param max_grad_norm: gradient-norm clipping; ``None`` (the paper) clips nothing
+    :param oracle_keys: the observation keys only available in training; every other key is executor
+    :param stats_window_size: window size for the rollout logging
+    :param tensorboard_log: the log location for tensorboard (if None, no logging)
+    :param policy_kwargs: additional arguments of the policy (see the policy class)
+    :param verbose: verbosity level: 0 none, 1 info, 2 debug
+    :param seed: seed for the pseudo random generators
+    :param device: device (cpu, cuda, ...); ``"auto"`` uses the GPU if there is one
+    :param _init_setup_model: whether or not to build the network at the creation of the instance
+    """
+
+    policy: OracleQPolicy
+    policy_aliases: ClassVar[dict[str, type[OracleQPolicy]]] = {}  # type: ignore[assignment]
+
+    def __init__(
+        self,
+        policy: str | type[OracleQPolicy],
+        env: GymEnv | str,
+        learning_rate: float | Schedule = 1e-4,
+        buffer_size: int = 1_000_000,
+        learning_starts: int = 50_000,
+        batch_size: int = 128,
+        tau: float = 1.0,
+        gamma: float = 0.995,
+        train_freq: int | tuple[int, str] = 4,
+        gradient_steps: int = 1,
+        replay_buffer_class: type[ReplayBuffer] | None = None,
+        replay_buffer_kwargs: dict[str, Any] | None = None,
+        target_update_interval: int = 4_000,
+        exploration_fraction: float = 0.1,
+        exploration_initial_eps: float = 0.1,
+        exploration_final_eps: float = 0.1,
+        max_grad_norm: float | None = None,
+        oracle_keys: str | tuple[str, ...] | list[str] = DEFAULT_ORACLE_KEYS,
+        stats_window_size: int = 100,
+        tensorboard_log: str | None = None,
+        policy_kwargs: dict[str, Any] | None = None,
+        verbose: int = 0,
+        seed: int | None = None,
+        device: th.device | str = "auto",
+        _init_setup_model: bool = True,
+    ) -> None:
+        self.oracle_keys = normalize_oracle_keys(oracle_keys)
+        policy_kwargs = dict(policy_kwargs or {})
+        if "oracle_keys" in policy_kwargs and normalize_oracle_keys(policy_kwargs["oracle_keys"]) != self.oracle_keys:
+            raise ValueError(
+                f"oracle_keys={self.oracle_keys} and policy_kwargs['oracle_keys']={policy_kwargs['oracle_keys']} disagree; "
+                "set oracle_keys on the algorithm only."
+            )
+        policy_kwargs["oracle_keys"] = self.oracle_keys
+        self.use_action_masks = False
+        self._last_action_masks: np.ndarray | None = None
+        super().__init__(
+            policy,
+            env,
+            learning_rate=learning_rate,
+            buffer_size=buffer_size,
+            learning_starts=learning_starts,
+            batch_size=batch_size,
+            tau=tau,
+            gamma=gamma,
+            train_freq=train_freq,
+            gradient_steps=gradient_steps,
+            replay_buffer_class=replay_buffer_class,
+            replay_buffer_kwargs=replay_buffer_kwargs,
+            target_update_interval=target_update_interval,
+            exploration_fraction=exploration_fraction,
+            exploration_initial_eps=exploration_initial_eps,
+            exploration_final_eps=exploration_final_eps,
+            max_grad_norm=max_grad_norm,  # type: ignore[arg-type]
+            stats_window_size=stats_window_size,
+            tensorboard_log=tensorboard_log,
+            policy_kwargs=policy_kwargs,
+            verbose=verbose,
+            seed=seed,
+            device=device,
+            _init_setup_model=False,
+        )
+        if _init_setup_model:
+            self._setup_model()
+
+    # ------------------------------------------------------------------ setup
+    def _setup_model(self) -> None:
+        self.split = ObservationSplit.from_space(self.observation_space, self.oracle_keys, owner=type(self).__name__)
+        if self.env is not None:
+            self.use_action_masks = is_masking_supported(self.env)
+        if self.use_action_masks and not isinstance(self.action_space, spaces.Discrete):
+            raise ValueError(f"action masks need a Discrete action space, got {self.action_space}.")
+        self._choose_replay_buffer()
+        super()._setup_model()
+
+    def _choose_replay_buffer(self) -> None:
+        """Default to a buffer that stores next-state masks; refuse a custom one that cannot when masks are used."""
+        if self.replay_buffer_class is None:
+            self.replay_buffer_class = MaskedDictReplayBuffer
+        kwargs = dict(self.replay_buffer_kwargs or {})
+        if issubclass(self.replay_buffer_class, MASK_AWARE_BUFFERS):
+            kwargs["store_action_masks"] = self.use_action_masks
+        elif self.use_action_masks:
+            raise ValueError(
+                f"the env has action masks but replay_buffer_class={self.replay_buffer_class.__name__} cannot store "
+                "the next state's mask that the masked target needs; use sb3_vlog.common.buffers.MaskedDictReplayBuffer "
+                "(or leave replay_buffer_class=None)."
+            )
+        self.replay_buffer_kwargs = kwargs
+
+    def _setup_learn(self, *args: Any, **kwargs: Any) -> tuple[int, BaseCallback]:
+        self._last_action_masks = None  # the env is reset: masks are read again
+        return super()._setup_learn(*args, **kwargs)
+
+    # ----------------------------------------------------------------- acting
+    def _current_action_masks(self) -> np.ndarray | None:
+        """Masks of the current observations of the training env (None without masks)."""
+        if not self.use_action_masks:
+            return None
+        if self._last_action_masks is None:
+            assert self.env is not None
+            self._last_action_masks = check_action_masks(get_action_masks(self.env), self.n_envs, self._n_actions)
+        return self._last_action_masks
+
+    @property
+    def _n_actions(self) -> int:
+        assert isinstance(self.action_space, spaces.Discrete)
+        return int(self.action_space.n)
+
+    def _sample_action(
+        self,
+        learning_starts: int,
+        action_noise: Any = None,
+        n_envs: int = 1,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        masks = self._current_action_masks()
+        if self.num_timesteps < learning_starts:
+            if masks is None:
+                action = np.array([self.action_space.sample() for _ in range(n_envs)])
+            else:
+                action = sample_valid_actions(masks)
+        else:
+            assert self._last_obs is not None, "self._last_obs was not set"
+            action, _ = self.predict(self._last_obs, deterministic=False, action_masks=masks)  # type: ignore[arg-type]
+        return action, action
+
+    def predict(  # type: ignore[override]
+        self,
+        observation: np.ndarray | dict[str, np.ndarray],
+        state: tuple[np.ndarray, ...] | None = None,
+        episode_start: np.ndarray | None = None,
+        deterministic: bool = False,
+        action_masks: np.ndarray | None = None,
+    ) -> tuple[np.ndarray, tuple[np.ndarray, ...] | None]:
+        """
+        Epsilon-greedy action(s) (greedy with ``deterministic=True``), never reading the oracle keys
+        (except for methods that act on the oracle, which say so).
+
+        :param observation: a single or vectorized Dict observation, with or without the oracle keys
+        :param state: unused (returned as is)
+        :param episode_start: unused
+        :param deterministic: greedy actions (epsilon = 0), with the policy's deterministic latent
+        :param action_masks: valid actions, (n_actions,) or (n_envs, n_actions); the random and the
+            greedy actions both respect it
+        :return: the action(s) and ``state``
+        """
+        actions, state = self.policy.predict(observation, state, episode_start, deterministic, action_masks=action_masks)
+        if deterministic or self.exploration_rate <= 0:
+            return actions, state
+        n_batch, vectorized = self.policy.batch_size_of(observation)  # type: ignore[arg-type]
+        explore = np.random.random_sample(n_batch) < self.exploration_rate
+        if not explore.any():
+            return actions, state
+        if action_masks is None:
+            random_actions = np.array([self.action_space.sample() for _ in range(n_batch)])
+        else:
+            random_actions = sample_valid_actions(check_action_masks(action_masks, n_batch, self._n_actions))
+        if not vectorized:
+            return np.array(random_actions[0]), state
+        actions = np.where(explore, random_actions, actions)
+        return actions, state
+
+    def _store_transition(
+        self,
+        replay_buffer: ReplayBuffer,
+        buffer_action: np.ndarray,
+        new_obs: np.ndarray | dict[str, np.ndarray],
+        reward: np.ndarray,
+        dones: np.ndarray,
+        infos: list[dict[str, Any]],
+    ) -> None:
+        if self.use_action_masks:
+            assert self.env is not None
+            masks = check_action_masks(get_action_masks(self.env), self.n_envs, self._n_actions)
+            for i, info in enumerate(infos):
+                next_mask = masks[i]
+                if dones[i]:
+                    # the env was reset: masks[i] belongs to the new episode. An env can give the
+                    # final state's mask as info["action_mask"]; otherwise every action is allowed
+                    # in the (truncation-only) bootstrap, a terminal having no bootstrap at all.
+                    final = info.get("action_mask")
+                    next_mask = np.asarray(final, dtype=bool) if final is not None else np.ones(self._n_actions, bool)
+                info[NEXT_ACTION_MASK_KEY] = next_mask
+            self._last_action_masks = masks
+        super()._store_transition(replay_buffer, buffer_action, new_obs, reward, dones, infos)
+
+    # --------------------------------------------------------------- training
+    def _gradient_step(self, loss: th.Tensor) -> None:
+        """One step of the policy's optimizer on ``loss`` (clipping only if ``max_grad_norm`` is set)."""
+        self.policy.optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        if self.max_grad_norm is not None:
+            th.nn.utils.clip_grad_norm_(self.policy.parameters(), self.max_grad_norm)
+        self.policy.optimizer.step()
+
+    def _record_means(self, values: dict[str, list[th.Tensor]]) -> None:
+        """Log the mean of each list of scalar tensors under ``train/<name>`` (one device sync)."""
+        names = list(values)
+        means = th.stack([th.stack(values[n]).mean() for n in names]).cpu().numpy()
+        for name, mean in zip(names, means, strict=True):
+            self.logger.record(f"train/{name}", float(mean))
+
+    def learn(
+        self: SelfOracleDQNBase,
+        total_timesteps: int,
+        callback: MaybeCallback = None,
+        log_interval: int = 4,
+        tb_log_name: str | None = None,
+        reset_num_timesteps: bool = True,
+        progress_bar: bool = False,
+    ) -> SelfOracleDQNBase:
+        return super().learn(
+            total_timesteps=total_timesteps,
+            callback=callback,
+            log_interval=log_interval,
+            tb_log_name=tb_log_name or type(self).__name__,
+            reset_num_timesteps=reset_num_timesteps,
+            progress_bar=progress_bar,
+        )
+
+    def _excluded_save_params(self) -> list[str]:
+        return [*super()._excluded_save_params(), "_last_action_masks", "split"]

@@ -1,0 +1,231 @@
+"""The policy base shared by every sb3_vlog algorithm.
+
+A policy owns the executor/oracle split: :meth:`OracleQPolicy.predict` takes a Dict observation
+(single or vectorized) with or without the oracle keys, keeps only the keys the policy acts on
+(``acting_keys``), applies the action mask and returns the greedy action. Subclasses build the
+online and target Q networks (``q_net`` / ``q_net_target``, as SB3's ``DQNPolicy``).
+"""
+
+from __future__ import annotations
+
+from abc import abstractmethod
+from typing import Any
+
+import numpy as np
+import torch as th
+from gymnasium import spaces
+from stable_baselines3.common.policies import BaseModel, BasePolicy
+from stable_baselines3.common.torch_layers import BaseFeaturesExtractor, CombinedExtractor
+from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
+from torch import nn
+
+from sb3_vlog.common.masking import apply_action_mask, check_action_masks
+from sb3_vlog.common.oracle import DEFAULT_ORACLE_KEYS, ObservationSplit
+from sb3_vlog.common.torch_layers import DuelingDecoder
+
+
+class OracleQNetwork(BaseModel):
+    """
+    One set of weights (online or target) of an oracle-guided Q network.
+
+    Subclasses implement :meth:`acting_q_values`, the Q-values used to act from the observation
+    keys the policy acts on.
+    """
+
+    @abstractmethod
+    def acting_q_values(self, obs: PyTorchObs, deterministic: bool = True) -> th.Tensor:
+        """Q-values (batch, n_actions) for acting."""
+
+    def encode(self, obs: PyTorchObs, keys: tuple[str, ...], encoder: BaseFeaturesExtractor) -> th.Tensor:
+        """Preprocess the ``keys`` of ``obs`` (SB3's ``preprocess_obs``) and run ``encoder`` on them."""
+        assert isinstance(obs, dict)
+        return self.extract_features({k: obs[k] for k in keys}, encoder)  # type: ignore[arg-type]
+
+
+class OracleQPolicy(BasePolicy):
+    """
+    Base policy of sb3_vlog's value-based algorithms.
+
+    :param observation_space: the env's Dict observation space (executor + oracle keys)
+    :param action_space: a Discrete action space
+    :param lr_schedule: learning-rate schedule
+    :param oracle_keys: the oracle keys; every other key is executor
+    :param net_arch: hidden sizes of the decoder (default ``[hidden_size, hidden_size]``)
+    :param hidden_size: the hidden size of the latent layer (256 in the paper; 1024 for Mahjong)
+    :param activation_fn: activation of the decoder
+    :param features_extractor_class: the encoder class, built once per input side (default: SB3's
+        ``CombinedExtractor``, per-key flatten or CNN). The paper's encoders are
+        :class:`~sb3_vlog.MLPEncoder`, :class:`~sb3_vlog.MinAtarCNN`, :class:`~sb3_vlog.MahjongCNN`.
+    :param features_extractor_kwargs: keyword arguments of the encoder
+    :param normalize_images: divide image observations by 255 (SB3's convention)
+    :param optimizer_class: the optimizer (Adam, as the paper)
+    :param optimizer_kwargs: its keyword arguments, excluding the learning rate
+    """
+
+    q_net: OracleQNetwork
+    q_net_target: OracleQNetwork
+
+    def __init__(
+        self,
+        observation_space: spaces.Dict,
+        action_space: spaces.Discrete,
+        lr_schedule: Schedule,
+        oracle_keys: tuple[str, ...] | list[str] | str = DEFAULT_ORACLE_KEYS,
+        net_arch: list[int] | None = None,
+        hidden_size: int = 256,
+        activation_fn: type[nn.Module] = nn.ReLU,
+        features_extractor_class: type[BaseFeaturesExtractor] = CombinedExtractor,
+        features_extractor_kwargs: dict[str, Any] | None = None,
+        normalize_images: bool = True,
+        optimizer_class: type[th.optim.Optimizer] = th.optim.Adam,
+        optimizer_kwargs: dict[str, Any] | None = None,
+    ) -> None:
+        owner = type(self).__name__
+        self.split = ObservationSplit.from_space(observation_space, oracle_keys, owner=owner)
+        if not isinstance(action_space, spaces.Discrete):
+            raise ValueError(f"{owner} needs a Discrete action space, got {action_space}.")
+        if hidden_size < 1:
+            raise ValueError(f"hidden_size must be >= 1, got {hidden_size}.")
+        super().__init__(
+            observation_space,
+            action_space,
+            features_extractor_class,
+            features_extractor_kwargs,
+            optimizer_class=optimizer_class,
+            optimizer_kwargs=optimizer_kwargs,
+            normalize_images=normalize_images,
+        )
+        self.oracle_keys = self.split.oracle_keys
+        self.hidden_size = hidden_size
+        self.net_arch = [hidden_size, hidden_size] if net_arch is None else list(net_arch)
+        self.activation_fn = activation_fn
+        self._build(lr_schedule)
+
+    @property
+    def n_actions(self) -> int:
+        assert isinstance(self.action_space, spaces.Discrete)
+        return int(self.action_space.n)
+
+    @property
+    def acting_keys(self) -> tuple[str, ...]:
+        """The observation keys read when acting (the executor keys, unless the method cheats)."""
+        return self.split.executor_keys
+
+    @abstractmethod
+    def make_q_net(self) -> OracleQNetwork:
+        """A fresh set of weights."""
+
+    def make_encoder(
+        self,
+        keys: tuple[str, ...],
+        features_extractor_class: type[BaseFeaturesExtractor] | None = None,
+        features_extractor_kwargs: dict[str, Any] | None = None,
+    ) -> BaseFeaturesExtractor:
+        """
+        A new SB3 features extractor on the Dict sub-space of ``keys``.
+
+        :param keys: the observation keys it reads
+        :param features_extractor_class: its class (default: the policy's ``features_extractor_class``)
+        :param features_extractor_kwargs: its keyword arguments (default: the policy's, when the class is the default)
+        """
+        assert isinstance(self.observation_space, spaces.Dict)
+        if features_extractor_class is None:
+            features_extractor_class = self.features_extractor_class
+            features_extractor_kwargs = features_extractor_kwargs or self.features_extractor_kwargs
+        return features_extractor_class(self.split.subspace(self.observation_space, keys), **(features_extractor_kwargs or {}))
+
+    def make_decoder(self, input_dim: int) -> DuelingDecoder:
+        """The shared dueling Q decoder on a latent of size ``input_dim``."""
+        return DuelingDecoder(input_dim, self.n_actions, self.net_arch, self.activation_fn)
+
+    def _build(self, lr_schedule: Schedule) -> None:
+        self.q_net = self.make_q_net()
+        self.q_net_target = self.make_q_net()
+        self.q_net_target.load_state_dict(self.q_net.state_dict())
+        self.q_net_target.set_training_mode(False)
+        self.optimizer = self.optimizer_class(  # type: ignore[call-arg]
+            self.q_net.parameters(), lr=lr_schedule(1), **self.optimizer_kwargs
+        )
+
+    def forward(self, obs: PyTorchObs, deterministic: bool = True) -> th.Tensor:
+        return self._predict(obs, deterministic=deterministic)
+
+    def _predict(self, obs: PyTorchObs, deterministic: bool = True, action_masks: th.Tensor | None = None) -> th.Tensor:
+        q_values = apply_action_mask(self.q_net.acting_q_values(obs, deterministic), action_masks)
+        return q_values.argmax(dim=1).reshape(-1)
+
+    def acting_observation(self, observation: dict[str, Any]) -> dict[str, Any]:
+        """
+        The part of ``observation`` this policy acts on; oracle keys are dropped unless needed.
+
+        :raises ValueError: if the observation is not a Dict or lacks a needed key
+        """
+        if not isinstance(observation, dict):
+            raise ValueError(
+                f"{type(self).__name__}.predict needs a Dict observation with keys {list(self.acting_keys)}, "
+                f"got {type(observation).__name__}."
+            )
+        return self.split.select(observation, self.acting_keys)
+
+    def predict(  # type: ignore[override]
+        self,
+        observation: np.ndarray | dict[str, np.ndarray],
+        state: tuple[np.ndarray, ...] | None = None,
+        episode_start: np.ndarray | None = None,
+        deterministic: bool = False,
+        action_masks: np.ndarray | None = None,
+    ) -> tuple[np.ndarray, tuple[np.ndarray, ...] | None]:
+        """
+        Greedy action(s) from an observation; the oracle keys, if present, are never read (except
+        by methods that act on the oracle, which say so).
+
+        :param observation: a single or vectorized Dict observation, with or without oracle keys
+        :param state: unused (no recurrent policies), returned as is
+        :param episode_start: unused
+        :param deterministic: use the deterministic latent (see the policy's ``deterministic_latent``)
+        :param action_masks: valid actions, shape (n_actions,) or (n_envs, n_actions); invalid
+            actions are never returned
+        :return: the action(s) and ``state``
+        """
+        self.set_training_mode(False)
+        obs_tensor, vectorized = self.obs_to_tensor(self.acting_observation(observation))  # type: ignore[arg-type]
+        n_batch = next(iter(obs_tensor.values())).shape[0]  # type: ignore[union-attr]
+        masks = None
+        if action_masks is not None:
+            masks = th.as_tensor(check_action_masks(action_masks, n_batch, self.n_actions), device=self.device)
+        with th.no_grad():
+            actions = self._predict(obs_tensor, deterministic=deterministic, action_masks=masks)
+        out = actions.cpu().numpy().reshape((-1, *self.action_space.shape))  # type: ignore[misc]
+        if not vectorized:
+            out = out.squeeze(axis=0)
+        return out, state
+
+    def batch_size_of(self, observation: dict[str, Any]) -> tuple[int, bool]:
+        """The number of observations in ``observation`` and whether it is vectorized."""
+        obs = self.acting_observation(observation)
+        key = next(iter(obs))
+        space = self.observation_space[key]  # type: ignore[index]
+        arr = np.asarray(obs[key])
+        vectorized = arr.shape != space.shape
+        return (arr.shape[0] if vectorized else 1), vectorized
+
+    def set_training_mode(self, mode: bool) -> None:
+        self.q_net.set_training_mode(mode)
+        self.training = mode
+
+    def _get_constructor_parameters(self) -> dict[str, Any]:
+        data = super()._get_constructor_parameters()
+        data.update(
+            dict(
+                lr_schedule=self._dummy_schedule,
+                oracle_keys=self.oracle_keys,
+                net_arch=self.net_arch,
+                hidden_size=self.hidden_size,
+                activation_fn=self.activation_fn,
+                features_extractor_class=self.features_extractor_class,
+                features_extractor_kwargs=self.features_extractor_kwargs,
+                optimizer_class=self.optimizer_class,
+                optimizer_kwargs=self.optimizer_kwargs,
+            )
+        )
+        return data

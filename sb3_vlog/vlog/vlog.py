@@ -1,0 +1,105 @@
+"""VLOGDQN: Variational Latent Oracle Guiding on double DQN (Han et al., ICLR 2022)."""
+
+from __future__ import annotations
+
+from typing import Any, ClassVar
+
+import torch as th
+from stable_baselines3.common.type_aliases import GymEnv
+
+from sb3_vlog.common.base import OracleDQNBase
+from sb3_vlog.common.buffers import OracleReplayBufferSamples
+from sb3_vlog.common.td import double_dqn_target
+from sb3_vlog.common.vlog_core import VLOGMixin
+from sb3_vlog.vlog.policies import MultiInputPolicy, VLOGPolicy, VLOGQNetwork
+
+
+class VLOGDQN(VLOGMixin, OracleDQNBase):
+    """
+    Variational Latent Oracle Guiding (VLOG) on double DQN.
+
+    A prior encoder p(z|x) on the executor keys and a posterior encoder q(z|x_hat) on executor +
+    oracle keys meet in a Gaussian latent that feeds one dueling Q decoder. Training regresses Q
+    from posterior samples and pulls the prior towards the posterior with ``beta * KL``; beta adapts
+    towards a KL target. The agent acts from the prior alone, so the oracle keys are never needed
+    at ``predict`` time.
+
+    Paper: https://openreview.net/forum?id=pjqqxepwoMy (Eq. 2 and 3, App. B-D).
+
+    :param policy: ``"MultiInputPolicy"`` or a :class:`~sb3_vlog.vlog.policies.VLOGPolicy` (sub)class
+    :param env: the environment (Dict observations: executor keys + ``oracle_keys``)
+    :param beta_init: initial KL coefficient beta (1e-5)
+    :param target_kl: the KL target of the adaptive beta (50 in every task of the paper);
+        ``None`` keeps beta fixed at ``beta_init`` (the paper's fixed-beta runs, Fig. 6)
+    :param kwargs: the DQN hyperparameters with the paper's defaults, see
+        :class:`~sb3_vlog.common.base.OracleDQNBase` (learning_rate=1e-4, batch_size=128,
+        gamma=0.995, learning_starts=50_000, train_freq=4, target_update_interval=4_000,
+        exploration eps 0.1, no gradient clipping, oracle_keys=("oracle",), ...)
+    """
+
+    policy_aliases: ClassVar[dict[str, type[VLOGPolicy]]] = {"MultiInputPolicy": MultiInputPolicy}  # type: ignore[assignment]
+    policy: VLOGPolicy
+    q_net: VLOGQNetwork  # type: ignore[assignment]
+    q_net_target: VLOGQNetwork  # type: ignore[assignment]
+
+    def __init__(
+        self,
+        policy: str | type[VLOGPolicy],
+        env: GymEnv | str,
+        beta_init: float = 1e-5,
+        target_kl: float | None = 50.0,
+        _init_setup_model: bool = True,
+        **kwargs: Any,
+    ) -> None:
+        self.beta_init = beta_init
+        self.target_kl = target_kl
+        super().__init__(policy, env, _init_setup_model=False, **kwargs)
+        if _init_setup_model:
+            self._setup_model()
+
+    def _setup_model(self) -> None:
+        super()._setup_model()
+        self._setup_beta()
+
+    def train(self, gradient_steps: int, batch_size: int = 128) -> None:
+        self.policy.set_training_mode(True)
+        self._update_learning_rate([self.policy.optimizer, *self._beta_optimizers()])
+        logs: dict[str, list[th.Tensor]] = {"loss": [], "q_loss": [], "kl": [], "beta": []}
+
+        for _ in range(gradient_steps):
+            data: OracleReplayBufferSamples = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env)  # type: ignore[assignment,union-attr]
+            beta = self.beta_coef.value
+
+            with th.no_grad():
+                # Double-DQN target from posterior samples (App. B.1):
+                # z' ~ q_online(z|x_hat'), z'_tar ~ q_target(z|x_hat'), a* = argmax_a Q_online(z'),
+                # y = r + (1 - done) * gamma * Q_target(z'_tar)[a*]   (masked: invalid actions never chosen)
+                next_q_online = self.q_net.decoder(self.q_net.posterior(data.next_observations).rsample())
+                next_q_target = self.q_net_target.decoder(self.q_net_target.posterior(data.next_observations).rsample())
+                target = double_dqn_target(
+                    next_q_online, next_q_target, data.rewards, data.dones, self.gamma, data.next_action_masks
+                )
+
+            # z ~ q(z|x_hat) by reparameterisation; Q is regressed from posterior samples only
+            posterior = self.q_net.posterior(data.observations)
+            q_taken = self.q_net.decoder(posterior.rsample()).gather(1, data.actions.long())
+            q_loss = 0.5 * (q_taken - target).pow(2).mean()  # mean_batch 0.5 * (Q(z)[a] - y)^2
+            # KL(q(z|x_hat) || p(z|x)), summed over d_z, mean over the batch: the prior learns only here
+            kl = self.kl_term(posterior, self.q_net.prior(data.observations))
+            loss = q_loss + beta * kl  # Eq. 2: L = L_Q + beta * KL
+            self._gradient_step(loss)
+
+            # Eq. 3: J_beta = -log_beta * (log10 KL - log10 KL_target), on the same batch
+            self.update_beta(kl)
+
+            logs["loss"].append(loss.detach())
+            logs["q_loss"].append(q_loss.detach())
+            logs["kl"].append(kl.detach())
+            logs["beta"].append(beta)
+
+        self._n_updates += gradient_steps
+        self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
+        self._record_means(logs)
+
+    def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
+        return ["policy", "policy.optimizer", *self._beta_state_dicts()], []

@@ -148,7 +148,6 @@ class MaskedDictReplayBuffer(DictReplayBuffer):
         )
 
 
-
 _COMPACT_NAMES = ("CompactDictReplayBuffer", "compact_buffer_supported", "is_binary_space")
 
 

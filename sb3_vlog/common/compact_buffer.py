@@ -91,7 +91,7 @@ class KeyCodec:
         self.packed = is_binary_space(space)
         if self.packed:
             self.stored_shape: tuple[int, ...] = ((self.size + 7) // 8,)
-            self.stored_dtype = np.dtype(np.uint8)
+            self.stored_dtype: np.dtype = np.dtype(np.uint8)
         else:
             self.stored_shape = shape
             self.stored_dtype = self.dtype
@@ -208,7 +208,7 @@ class CompactDictReplayBuffer(DictReplayBuffer):
         }
         # Side pool of next observations that are not the following slot's observation.
         self._pool_limit = n_slots * n_envs + n_envs
-        self._pool_capacity = min(self._pool_limit, max(64, 4 * n_envs))
+        self._pool_capacity = min(self._pool_limit, max(16, 4 * n_envs))
         self.pool_observations = {
             key: np.zeros((self._pool_capacity, *c.stored_shape), dtype=c.stored_dtype) for key, c in self.codecs.items()
         }

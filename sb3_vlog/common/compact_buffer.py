@@ -277,7 +277,10 @@ class CompactDictReplayBuffer(DictReplayBuffer):
         return np.array(rows, dtype=np.int64)
 
     def _grow_pool(self, at_least: int) -> None:
-        new_capacity = min(self._pool_limit, max(2 * self._pool_capacity, self._pool_capacity + at_least))
+        # Grow by a quarter: the pool is small next to the slots, and a tight fit keeps bytes/transition low.
+        new_capacity = min(
+            self._pool_limit, max(self._pool_capacity + self._pool_capacity // 4, self._pool_capacity + at_least)
+        )
         if new_capacity - self._pool_capacity < at_least:  # pragma: no cover - the limit covers every slot
             raise RuntimeError("CompactDictReplayBuffer side pool is full; this is a bug, please report it.")
         for key, pool in self.pool_observations.items():

@@ -267,13 +267,14 @@ def test_matches_dict_replay_buffer_with_vec_normalize(monkeypatch):
 
 
 @pytest.mark.parametrize("restart_prob", [0.0, 0.2])
-def test_matches_masked_buffer_with_next_action_masks(restart_prob, monkeypatch):
+@pytest.mark.parametrize("buffer_size", [3, 6, 36])  # 1, 2 and 12 slots per env
+def test_matches_masked_buffer_with_next_action_masks(restart_prob, buffer_size, monkeypatch):
     rng = np.random.default_rng(1)
     venv = make_venv(3, max_steps=5)
     venv.seed(11)
     space, action_space = venv.observation_space, venv.action_space
-    ref = MaskedDictReplayBuffer(36, space, action_space, device="cpu", n_envs=3, store_action_masks=True)
-    ours = CompactDictReplayBuffer(36, space, action_space, device="cpu", n_envs=3, store_action_masks=True)
+    ref = MaskedDictReplayBuffer(buffer_size, space, action_space, device="cpu", n_envs=3, store_action_masks=True)
+    ours = CompactDictReplayBuffer(buffer_size, space, action_space, device="cpu", n_envs=3, store_action_masks=True)
     counts = {"terminated": 0, "truncated": 0, "restarts": 0}
     for n_steps in (1, 4, 6, 20, 17):  # partly filled, full, several wrap-arounds
         new_counts = collect_sb3_style(venv, [ref, ours], n_steps, rng, restart_prob=restart_prob)

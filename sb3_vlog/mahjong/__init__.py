@@ -1,0 +1,1 @@
+"""Offline Mahjong: datasets from Tenhou logs or self-play, augmentation, and a match arena on pymahjong."""

@@ -100,7 +100,7 @@ def goal_distances(cells: np.ndarray, goal: tuple[int, int] = GOAL) -> np.ndarra
     return dist
 
 
-class MazeEnv(gym.Env[dict[str, np.ndarray], np.int64]):
+class MazeEnv(gym.Env):
     """
     The paper's 10x10 maze (Sec. 5.1): start at (0, 0), reach the goal at (9, 9).
 
@@ -123,6 +123,8 @@ class MazeEnv(gym.Env[dict[str, np.ndarray], np.int64]):
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
+    observation_space: spaces.Dict
+    action_space: spaces.Discrete
 
     def __init__(
         self,

@@ -39,7 +39,7 @@ def _game_module_name(game: str) -> str:
     )
 
 
-class NoisyMinAtarEnv(gym.Env[dict[str, np.ndarray], np.int64]):
+class NoisyMinAtarEnv(gym.Env):
     """
     A MinAtar game whose executor observation has randomly broken pixels.
 
@@ -61,12 +61,14 @@ class NoisyMinAtarEnv(gym.Env[dict[str, np.ndarray], np.int64]):
         (``break_prob`` is then unused)
     :param minimal_action_set: use the game's minimal action set instead of all 6 actions
     :param sticky_action_prob: probability that the previous action is repeated (minatar's default 0.1)
-    :param difficulty_ramping: whether the game speeds up over time (minatar's default ``True``)
+    :param difficulty_ramping: whether the game speeds up over time (minatar's default ``True``; Breakout has no ramping)
     :param max_episode_steps: truncate after this many steps (5000 as in the paper); ``None`` never truncates
     :param render_mode: ``None`` or ``"rgb_array"`` (the noisy frame and the clean frame side by side)
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
+    observation_space: spaces.Dict
+    action_space: spaces.Discrete
 
     def __init__(
         self,
@@ -110,6 +112,8 @@ class NoisyMinAtarEnv(gym.Env[dict[str, np.ndarray], np.int64]):
                 )
             self._given_mask = mask.astype(bool)
         self.break_prob = float(break_prob)
+        self.sticky_action_prob = float(sticky_action_prob)
+        self.difficulty_ramping = bool(difficulty_ramping)
         self.max_episode_steps = None if max_episode_steps is None else int(max_episode_steps)
         self.render_mode = render_mode
 
@@ -128,6 +132,11 @@ class NoisyMinAtarEnv(gym.Env[dict[str, np.ndarray], np.int64]):
         self._clean = np.zeros(self._frame_shape, dtype=bool)
         self._noisy = np.zeros(self._frame_shape, dtype=np.uint8)
         self._steps = 0
+
+    @property
+    def game(self) -> Any:
+        """The underlying ``minatar.Environment`` (read its state; stepping it directly bypasses this env)."""
+        return self._game
 
     @property
     def n_channels(self) -> int:

@@ -174,20 +174,21 @@ class MatchResult:
 
 
 def play_match(
-    policies: Sequence[Policy], seed: int, hands: int = 8, env: SeededMahjongEnv | None = None
+    players: Sequence[Any], seed: int, hands: int = 8, env: SeededMahjongEnv | None = None
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """
-    Play one match with a policy per seat.
+    Play one match with a player per seat.
 
-    :param policies: four ``(obs, mask) -> action`` functions, by seat
+    :param players: four players (callables or objects with ``predict``), by seat
     :param seed: seed of the walls
     :param hands: number of hands
     :param env: the env to use (a new one when ``None``)
     :return: payoffs, hand wins and deal-ins, each ``(hands, 4)``
     :raises ValueError: when a policy returns an illegal action
     """
-    if len(policies) != 4:
-        raise ValueError(f"a match needs 4 seats, got {len(policies)} policies.")
+    if len(players) != 4:
+        raise ValueError(f"a match needs 4 seats, got {len(players)} players.")
+    policies = [as_policy(p) for p in players]
     env = SeededMahjongEnv() if env is None else env
     payoffs = np.zeros((hands, 4))
     wins = np.zeros((hands, 4), dtype=bool)

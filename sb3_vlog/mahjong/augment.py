@@ -109,8 +109,10 @@ class TileAugmenter:
         :param obs: ``(batch, planes, 34)``
         :param k: ``(batch,)`` permutation indices
         """
-        index = self.tile_inverse[np.asarray(k)][:, None, :]
-        return np.take_along_axis(obs, np.broadcast_to(index, obs.shape), axis=2)
+        k = np.asarray(k)
+        columns_first = np.swapaxes(obs, 1, 2)  # (batch, 34, planes): gathering whole rows is fast
+        moved = columns_first[np.arange(k.shape[0])[:, None], self.tile_inverse[k]]
+        return np.ascontiguousarray(np.swapaxes(moved, 1, 2))
 
     def actions(self, actions: np.ndarray, k: np.ndarray) -> np.ndarray:
         """Relabel actions, ``(batch,)``."""

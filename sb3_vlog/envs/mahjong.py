@@ -1,8 +1,10 @@
 """One seat of four-player Riichi Mahjong on ``pymahjong`` (VLOG paper, Sec. 5.3), with an oracle.
 
-The agent plays seat 0 of ``pymahjong.MahjongEnv`` (the same table that pymahjong's own
-``SingleAgentMahjongEnv`` drives); the three other seats are played by opponents given here (random
-by default, or any callable / trained model). Compared with ``SingleAgentMahjongEnv`` this env
+The agent plays seat 0 of pymahjong's four-seat ``MahjongEnv`` (the table that pymahjong's own
+``SingleAgentMahjongEnv`` drives, here with a working seed:
+:class:`sb3_vlog.mahjong.env.SeededMahjongEnv`); the three other seats are played by opponents
+given here (random by default, or any callable / trained model). Compared with
+``SingleAgentMahjongEnv`` this env
 
 - returns the Dict executor/oracle observation of the sb3_vlog contract and ``action_masks()``;
 - seeds every hand from the env's generator: ``reset(seed=s)`` replays the same wall, dealer and
@@ -14,7 +16,6 @@ by default, or any callable / trained model). Compared with ``SingleAgentMahjong
 
 from __future__ import annotations
 
-import functools
 from collections.abc import Callable, Sequence
 from typing import Any, Protocol, TypeVar
 
@@ -149,33 +150,23 @@ def _opponent_policy(opponent: Any, seat: int) -> Callable[[dict[str, np.ndarray
     )
 
 
-@functools.cache
-def _seeded_table_class() -> type:
-    """pymahjong's ``MahjongEnv`` with a reset that seeds the wall (defined once pymahjong is importable)."""
-    pymahjong = import_optional("pymahjong", "MahjongEnv (sb3_vlog/Mahjong-v0)")
+def _seeded_table() -> Any:
+    """A new seeded four-seat table (:class:`sb3_vlog.mahjong.env.SeededMahjongEnv`), or a clear ImportError."""
+    import_optional("pymahjong", "MahjongEnv (sb3_vlog/Mahjong-v0)")
+    from sb3_vlog.mahjong.env import SeededMahjongEnv
 
-    class SeededMahjongTable(pymahjong.MahjongEnv):  # type: ignore[misc, name-defined]
-        """``pymahjong.MahjongEnv`` whose ``reset`` shuffles the wall from a given seed."""
+    return SeededMahjongEnv()
 
-        def reset_hand(self, wall_seed: int, oya: int, game_wind: int, scores: Sequence[int]) -> None:
-            """Deal a new hand; the same ``wall_seed`` deals the same wall."""
-            self.t = pymahjong.Table()
-            self.t.set_seed(int(wall_seed))
-            self.t.game_init_with_config([], list(scores), 0, 0, int(game_wind), int(oya))
-            self.riichi_stage2 = False
-            self.may_riichi_tile_id = None
-            self.game_count += 1
-            self._proceed()
 
-        def encode_seat(self, player_id: int) -> np.ndarray:
-            """The full ``(111, 34)`` observation of a seat, also after the hand is over."""
-            if not self.is_over():
-                return self.get_full_obs(player_id)
-            out = np.zeros((EXECUTOR_CHANNELS + ORACLE_CHANNELS, N_TILE_TYPES), dtype=np.int8)
-            pymahjong.encv1_encode_table(self.t, player_id, True, out)
-            return out.astype(bool)
+def _full_observation(table: Any, seat: int) -> np.ndarray:
+    """The ``(111, 34)`` observation of a seat, also after the hand is over (when pymahjong's getters refuse)."""
+    if not table.is_over():
+        return table.get_full_obs(seat)
+    import pymahjong
 
-    return SeededMahjongTable
+    out = np.zeros((EXECUTOR_CHANNELS + ORACLE_CHANNELS, N_TILE_TYPES), dtype=np.int8)
+    pymahjong.encv1_encode_table(table.t, seat, True, out)
+    return out.astype(bool)
 
 
 class MahjongEnv(gym.Env):
@@ -237,7 +228,7 @@ class MahjongEnv(gym.Env):
             raise ValueError(f"render_mode must be None or one of {self.metadata['render_modes']}, got {render_mode!r}.")
         self.render_mode = render_mode
 
-        self._table = _seeded_table_class()()
+        self._table = _seeded_table()
         self.observation_space = spaces.Dict(
             {
                 "observation": spaces.Box(0, 1, shape=(EXECUTOR_CHANNELS, N_TILE_TYPES), dtype=bool),
@@ -281,7 +272,7 @@ class MahjongEnv(gym.Env):
             self._table.step(seat, action)
 
     def _seat_observation(self, seat: int) -> dict[str, np.ndarray]:
-        full = self._table.encode_seat(seat)
+        full = _full_observation(self._table, seat)
         return {"observation": full[:EXECUTOR_CHANNELS].copy(), "oracle": full[EXECUTOR_CHANNELS:].copy()}
 
     def _play_opponents(self) -> None:
@@ -330,7 +321,7 @@ class MahjongEnv(gym.Env):
         skipped = 0
         while True:
             dealer = int(self.np_random.integers(4)) if oya is None else oya
-            self._table.reset_hand(int(self.np_random.integers(2**31 - 1)), dealer, WINDS.index(wind), self._scores)
+            self._table.reset(seed=int(self.np_random.integers(2**31 - 1)), oya=dealer, game_wind=wind, scores=self._scores)
             self._play_opponents()
             if not self._table.is_over():
                 break

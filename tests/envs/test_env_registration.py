@@ -9,7 +9,7 @@ import pytest
 
 import sb3_vlog.envs
 from sb3_vlog.envs import ENV_IDS, MINATAR_IDS, NoisyMinAtarEnv
-from sb3_vlog.envs.mahjong import MahjongEnv, _seeded_table_class
+from sb3_vlog.envs.mahjong import MahjongEnv
 
 HAS = {name: importlib.util.find_spec(name) is not None for name in ("minatar", "pymahjong")}
 
@@ -60,13 +60,9 @@ def test_missing_minatar_names_the_extra(monkeypatch):
 
 
 def test_missing_pymahjong_names_the_extra(monkeypatch):
-    _seeded_table_class.cache_clear()
     monkeypatch.setitem(sys.modules, "pymahjong", None)
-    try:
-        with pytest.raises(ImportError, match=r"pymahjong.*pip install 'sb3-vlog\[envs\]'"):
-            MahjongEnv()
-    finally:
-        _seeded_table_class.cache_clear()
+    with pytest.raises(ImportError, match=r"pymahjong.*pip install 'sb3-vlog\[envs\]'"):
+        MahjongEnv()
 
 
 def test_import_without_the_optional_packages():

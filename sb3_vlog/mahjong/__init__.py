@@ -1,1 +1,27 @@
-"""Offline Mahjong: datasets from Tenhou logs or self-play, augmentation, and a match arena on pymahjong."""
+"""Offline Mahjong: datasets from Tenhou logs or self-play, tile augmentation, and a match arena on pymahjong.
+
+Needs ``pymahjong`` (``pip install 'sb3-vlog[envs]'``). See ``docs/mahjong.md``.
+"""
+
+from sb3_vlog.mahjong.arena import RandomPlayer, load_player, run_arena
+from sb3_vlog.mahjong.augment import TileAugmenter
+from sb3_vlog.mahjong.builder import build_dataset
+from sb3_vlog.mahjong.dataset import MahjongDataset, OfflineReplayBufferSamples
+from sb3_vlog.mahjong.env import SeededMahjongEnv
+from sb3_vlog.mahjong.selfplay import generate_selfplay_dataset
+from sb3_vlog.mahjong.tenhou import LogSkipped, SkipReason, replay_log
+
+__all__ = [
+    "LogSkipped",
+    "MahjongDataset",
+    "OfflineReplayBufferSamples",
+    "RandomPlayer",
+    "SeededMahjongEnv",
+    "SkipReason",
+    "TileAugmenter",
+    "build_dataset",
+    "generate_selfplay_dataset",
+    "load_player",
+    "replay_log",
+    "run_arena",
+]

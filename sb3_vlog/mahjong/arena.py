@@ -236,6 +236,20 @@ def _seed_everything(seed: int) -> None:
         pass
 
 
+def _rng_states() -> tuple[Any, Any, Any]:
+    import torch
+
+    return random.getstate(), np.random.get_state(), torch.get_rng_state()
+
+
+def _restore_rng_states(states: tuple[Any, Any, Any]) -> None:
+    import torch
+
+    random.setstate(states[0])
+    np.random.set_state(states[1])
+    torch.set_rng_state(states[2])
+
+
 def _init_worker(specs: Sequence[Any], loader: str | PlayerLoader | None, threads: int | None) -> None:
     if threads is not None:
         import torch
@@ -410,6 +424,7 @@ def run_arena(
     bar = tqdm(total=n_matches, desc="matches", unit="match", disable=not progress)
     if n_workers == 1:
         saved = dict(_WORKER)
+        rng_states = _rng_states()
         try:
             _init_worker(list(players), loader, None)
             for task in tasks:
@@ -418,6 +433,7 @@ def run_arena(
         finally:
             _WORKER.clear()
             _WORKER.update(saved)
+            _restore_rng_states(rng_states)
     else:
         from sb3_vlog.mahjong.builder import pool_context
 

@@ -30,6 +30,17 @@ def play_random_game(seed: int, hands: int = 8) -> GameRecords:
     env = SeededMahjongEnv()
     rng = np.random.default_rng(seed)
     recorder = GameRecorder()
+    # MahjongEnv.step draws from numpy's global generator when a kan tile is ambiguous
+    saved = np.random.get_state()
+    np.random.seed(seed % (1 << 32))
+    try:
+        _play(env, rng, recorder, seed, hands)
+    finally:
+        np.random.set_state(saved)
+    return recorder.finish()
+
+
+def _play(env: SeededMahjongEnv, rng: np.random.Generator, recorder: GameRecorder, seed: int, hands: int) -> None:
     for h in range(hands):
         oya, wind = hand_config(h)
         env.reset(seed=hand_seed(seed, h), oya=oya, game_wind=wind)
@@ -42,7 +53,6 @@ def play_random_game(seed: int, hands: int = 8) -> GameRecords:
                 recorder.add(player, executor, oracle, mask, action)
             env.step(player, action)
         recorder.end_hand(env.get_payoffs())
-    return recorder.finish()
 
 
 def generate_selfplay_dataset(

@@ -19,13 +19,14 @@ from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedul
 from stable_baselines3.dqn import DQN
 
 from sb3_vlog.common.buffers import NEXT_ACTION_MASK_KEY, MaskedDictReplayBuffer
+from sb3_vlog.common.compact_buffer import CompactDictReplayBuffer, compact_buffer_supported
 from sb3_vlog.common.masking import check_action_masks, get_action_masks, is_masking_supported, sample_valid_actions
 from sb3_vlog.common.oracle import DEFAULT_ORACLE_KEYS, ObservationSplit, normalize_oracle_keys
 from sb3_vlog.common.policies import OracleQPolicy
 
 SelfOracleDQNBase = TypeVar("SelfOracleDQNBase", bound="OracleDQNBase")
 
-MASK_AWARE_BUFFERS: tuple[type[ReplayBuffer], ...] = (MaskedDictReplayBuffer,)
+MASK_AWARE_BUFFERS: tuple[type[ReplayBuffer], ...] = (MaskedDictReplayBuffer, CompactDictReplayBuffer)
 """Replay buffers that store the next state's action mask (``store_action_masks`` keyword)."""
 
 
@@ -44,8 +45,10 @@ class OracleDQNBase(DQN):
     :param gamma: discount factor (0.995)
     :param train_freq: update the model every ``train_freq`` steps (4)
     :param gradient_steps: gradient steps after each rollout (1)
-    :param replay_buffer_class: replay buffer class; ``None`` picks sb3_vlog's buffer that
-        stores next-state action masks
+    :param replay_buffer_class: replay buffer class; ``None`` picks
+        :class:`~sb3_vlog.common.buffers.CompactDictReplayBuffer` (each observation stored once,
+        binary keys bit-packed) where the space allows it, else
+        :class:`~sb3_vlog.common.buffers.MaskedDictReplayBuffer`; both store next-state action masks
     :param replay_buffer_kwargs: keyword arguments of the replay buffer
     :param target_update_interval: env steps between target-network updates (4,000 = 1,000 gradient steps)
     :param exploration_fraction: fraction of training over which epsilon goes from its initial to its final value
@@ -134,6 +137,7 @@ class OracleDQNBase(DQN):
 
     # ------------------------------------------------------------------ setup
     def _setup_model(self) -> None:
+        self.oracle_keys = normalize_oracle_keys(self.oracle_keys)  # saved as a JSON list
         self.split = ObservationSplit.from_space(self.observation_space, self.oracle_keys, owner=type(self).__name__)
         if self.env is not None:
             self.use_action_masks = is_masking_supported(self.env)
@@ -145,7 +149,8 @@ class OracleDQNBase(DQN):
     def _choose_replay_buffer(self) -> None:
         """Default to a buffer that stores next-state masks; refuse a custom one that cannot when masks are used."""
         if self.replay_buffer_class is None:
-            self.replay_buffer_class = MaskedDictReplayBuffer
+            compact = compact_buffer_supported(self.observation_space) and not self.optimize_memory_usage
+            self.replay_buffer_class = CompactDictReplayBuffer if compact else MaskedDictReplayBuffer
         kwargs = dict(self.replay_buffer_kwargs or {})
         if issubclass(self.replay_buffer_class, MASK_AWARE_BUFFERS):
             kwargs["store_action_masks"] = self.use_action_masks

@@ -1,0 +1,42 @@
+"""A small seeded learning run where the oracle matters: VLOG reaches the threshold, the no-oracle ablation does not."""
+
+import pytest
+
+from sb3_vlog import VLOGDQN
+from sb3_vlog.envs.toy import OracleHintBandit
+
+BUDGET = 1_200
+THRESHOLD = 0.85
+
+
+def success_rate(model: VLOGDQN, n: int = 400) -> float:
+    env = OracleHintBandit()
+    hits = 0
+    for i in range(n):
+        obs, info = env.reset(seed=10_000 + i)
+        action, _ = model.predict({"observation": obs["observation"]}, deterministic=True)
+        hits += int(action) == int(env.key[info["context"]])
+    return hits / n
+
+
+def train(posterior_input: str, seed: int) -> VLOGDQN:
+    model = VLOGDQN(
+        "MultiInputPolicy",
+        OracleHintBandit(),
+        learning_starts=200,
+        train_freq=1,
+        learning_rate=1e-3,
+        batch_size=64,
+        seed=seed,
+        policy_kwargs=dict(hidden_size=64, posterior_input=posterior_input),
+    )
+    return model.learn(BUDGET)
+
+
+@pytest.mark.slow
+def test_vlog_beats_the_no_oracle_ablation_on_the_hint_bandit() -> None:
+    vlog = success_rate(train("oracle", seed=0))
+    no_oracle = success_rate(train("executor", seed=0))
+    assert vlog >= THRESHOLD, f"VLOG success {vlog:.3f} < {THRESHOLD} after {BUDGET} steps"
+    assert no_oracle < THRESHOLD, f"no-oracle ablation reached {no_oracle:.3f} >= {THRESHOLD}: the task no longer needs the oracle"
+    assert vlog - no_oracle > 0.2

@@ -19,6 +19,7 @@ from stable_baselines3.common.torch_layers import BaseFeaturesExtractor, Combine
 from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
 from torch import nn
 
+from sb3_vlog.common.latent import DeterministicLatentHead
 from sb3_vlog.common.masking import apply_action_mask, check_action_masks
 from sb3_vlog.common.oracle import DEFAULT_ORACLE_KEYS, ObservationSplit
 from sb3_vlog.common.torch_layers import DuelingDecoder
@@ -229,3 +230,98 @@ class OracleQPolicy(BasePolicy):
             )
         )
         return data
+
+
+class DeterministicQNetwork(OracleQNetwork):
+    """
+    The comparison methods' network: encoder on ``input_keys`` -> Linear(hidden)+ReLU (a
+    deterministic latent of size hidden) -> the dueling decoder.
+
+    Keys listed in ``gated_keys`` are multiplied element-wise by a gate before the encoder (the
+    Suphx-style oracle dropout); a missing gate means zeros (the oracle removed).
+
+    :param observation_space: the full Dict observation space
+    :param action_space: Discrete action space
+    :param input_keys: the keys the network reads
+    :param encoder: features extractor on ``input_keys``
+    :param hidden_size: size of the deterministic latent
+    :param decoder: the dueling decoder
+    :param gated_keys: keys that are gated (a subset of ``input_keys``)
+    :param normalize_images: SB3's image normalisation
+    """
+
+    def __init__(
+        self,
+        observation_space: spaces.Dict,
+        action_space: spaces.Discrete,
+        input_keys: tuple[str, ...],
+        encoder: BaseFeaturesExtractor,
+        hidden_size: int,
+        decoder: DuelingDecoder,
+        gated_keys: tuple[str, ...] = (),
+        normalize_images: bool = True,
+    ) -> None:
+        super().__init__(observation_space, action_space, normalize_images=normalize_images)
+        self.input_keys = input_keys
+        self.gated_keys = gated_keys
+        self.encoder = encoder
+        self.latent = DeterministicLatentHead(encoder.features_dim, hidden_size)
+        self.decoder = decoder
+
+    def q_values(self, obs: PyTorchObs, gates: dict[str, th.Tensor] | None = None) -> th.Tensor:
+        """
+        Q-values (batch, n_actions).
+
+        :param obs: Dict observation batch
+        :param gates: for each gated key, a 0/1 tensor of the key's shape; ``None`` gates them to zeros
+        """
+        if self.gated_keys:
+            assert isinstance(obs, dict)
+            obs = dict(obs)
+            for key in self.gated_keys:
+                if gates is None or key not in obs:
+                    obs[key] = th.zeros((self._batch_of(obs), *self.observation_space[key].shape), device=self.device)  # type: ignore[index]
+                else:
+                    obs[key] = obs[key].float() * gates[key]
+        return self.decoder(self.latent(self.encode(obs, self.input_keys, self.encoder)))
+
+    @staticmethod
+    def _batch_of(obs: dict[str, th.Tensor]) -> int:
+        return next(iter(obs.values())).shape[0]
+
+    def acting_q_values(self, obs: PyTorchObs, deterministic: bool = True) -> th.Tensor:
+        return self.q_values(obs)
+
+
+class DeterministicQPolicy(OracleQPolicy):
+    """
+    Policy of the comparison methods (Baseline, Oracle, Suphx-style, OPD-style): one deterministic
+    network on :attr:`input_keys`. Arguments as :class:`OracleQPolicy`.
+    """
+
+    q_net: DeterministicQNetwork
+    q_net_target: DeterministicQNetwork
+
+    @property
+    def input_keys(self) -> tuple[str, ...]:
+        """The keys the network reads (executor keys for the Baseline)."""
+        return self.split.executor_keys
+
+    @property
+    def gated_keys(self) -> tuple[str, ...]:
+        """Keys gated by the oracle dropout (none, except for Suphx-style)."""
+        return ()
+
+    def make_q_net(self) -> DeterministicQNetwork:
+        assert isinstance(self.observation_space, spaces.Dict) and isinstance(self.action_space, spaces.Discrete)
+        net = DeterministicQNetwork(
+            self.observation_space,
+            self.action_space,
+            input_keys=self.input_keys,
+            encoder=self.make_encoder(self.input_keys),
+            hidden_size=self.hidden_size,
+            decoder=self.make_decoder(self.hidden_size),
+            gated_keys=self.gated_keys,
+            normalize_images=self.normalize_images,
+        )
+        return net.to(self.device)

@@ -1,0 +1,3 @@
+from sb3_vlog.opd.opd import OPDDQN
+
+__all__ = ["OPDDQN"]

@@ -1,0 +1,101 @@
+"""OPDDQN: oracle policy distillation from a frozen OracleDQN teacher (the OPD-style method)."""
+
+from __future__ import annotations
+
+import os
+from typing import Any
+
+import torch as th
+from stable_baselines3.common.type_aliases import GymEnv
+
+from sb3_vlog.baseline.baseline import BaselineDQN
+from sb3_vlog.baseline.policies import BaselinePolicy
+from sb3_vlog.common.buffers import OracleReplayBufferSamples
+from sb3_vlog.common.policies import DeterministicQNetwork
+from sb3_vlog.oracle_dqn import OracleDQN
+
+TeacherLike = OracleDQN | str | os.PathLike
+
+
+class OPDDQN(BaselineDQN):
+    """
+    The OPD-style method (Sec. 5.2, App. A): a Baseline student (executor keys only) trained with
+
+    ``L = L_TD + mu * mean_batch 0.5 * (Q_student(x)[a] - Q_teacher(x_hat)[a])^2``
+
+    on the taken action, where the teacher is a trained :class:`~sb3_vlog.OracleDQN`, frozen.
+
+    The teacher is given as a model or as the path of a saved one. A path is saved with the
+    student and reloaded when training resumes; a model is not saved with it (use
+    :meth:`set_teacher` after loading to train on). Acting never needs the teacher.
+
+    :param policy: ``"MultiInputPolicy"`` or a policy class
+    :param env: the environment (Dict observations: executor keys + ``oracle_keys``)
+    :param teacher: the frozen teacher: an ``OracleDQN`` or the path of a saved one
+    :param mu: weight of the distillation term (10 for Maze and MinAtar, 0.01 for Mahjong)
+    :param kwargs: the DQN hyperparameters with the paper's defaults, see
+        :class:`~sb3_vlog.common.base.OracleDQNBase`
+    """
+
+    def __init__(
+        self,
+        policy: str | type[BaselinePolicy],
+        env: GymEnv | str,
+        teacher: TeacherLike | None = None,
+        mu: float = 10.0,
+        _init_setup_model: bool = True,
+        **kwargs: Any,
+    ) -> None:
+        if mu < 0:
+            raise ValueError(f"mu must be >= 0, got {mu}.")
+        self.mu = mu
+        self.teacher_path: str | None = None
+        self.teacher_net: DeterministicQNetwork | None = None
+        self._pending_teacher = teacher
+        super().__init__(policy, env, _init_setup_model=_init_setup_model, **kwargs)
+        if teacher is not None and _init_setup_model:
+            self.set_teacher(teacher)
+
+    def set_teacher(self, teacher: TeacherLike) -> None:
+        """
+        Use ``teacher`` (an ``OracleDQN`` or a path to one) as the frozen teacher.
+
+        :raises ValueError: if it is not an OracleDQN, or its spaces or oracle keys differ from the student's
+        """
+        if isinstance(teacher, str | os.PathLike):
+            self.teacher_path = os.fspath(teacher)
+            teacher = OracleDQN.load(self.teacher_path, device=self.device)
+        if not isinstance(teacher, OracleDQN):
+            raise ValueError(f"the OPD teacher must be an OracleDQN (or the path of a saved one), got {type(teacher).__name__}.")
+        if teacher.action_space != self.action_space:
+            raise ValueError(f"teacher action space {teacher.action_space} differs from the student's {self.action_space}.")
+        if teacher.observation_space != self.observation_space or tuple(teacher.oracle_keys) != tuple(self.oracle_keys):
+            raise ValueError(
+                "the teacher was trained on another observation space or oracle keys: "
+                f"teacher {teacher.observation_space} / {teacher.oracle_keys}, student {self.observation_space} / {self.oracle_keys}."
+            )
+        net = teacher.q_net.to(self.device)
+        net.set_training_mode(False)
+        net.requires_grad_(False)
+        self.teacher_net = net
+        self._pending_teacher = None
+
+    def _ensure_teacher(self) -> DeterministicQNetwork:
+        if self.teacher_net is None:
+            if self.teacher_path is None:
+                raise ValueError(
+                    "OPDDQN has no teacher to distil from: pass teacher=<OracleDQN or path> or call model.set_teacher(...)."
+                )
+            self.set_teacher(self.teacher_path)
+        assert self.teacher_net is not None
+        return self.teacher_net
+
+    def _extra_loss(self, data: OracleReplayBufferSamples, q_taken: th.Tensor) -> tuple[th.Tensor, dict[str, th.Tensor]]:
+        teacher = self._ensure_teacher()
+        with th.no_grad():
+            q_teacher = teacher.q_values(data.observations).gather(1, data.actions.long())  # Q_teacher(x_hat)[a]
+        distill = 0.5 * (q_taken - q_teacher).pow(2).mean()
+        return self.mu * distill, {"distill_loss": distill}
+
+    def _excluded_save_params(self) -> list[str]:
+        return [*super()._excluded_save_params(), "teacher_net", "_pending_teacher"]

@@ -1,0 +1,3 @@
+from sb3_vlog.oracle_dqn.oracle_dqn import OracleDQN
+
+__all__ = ["OracleDQN"]

@@ -1,0 +1,85 @@
+"""SuphxDQN: oracle guiding by oracle dropout (the Suphx-style method of the VLOG paper)."""
+
+from __future__ import annotations
+
+from typing import Any, ClassVar
+
+import numpy as np
+import torch as th
+from stable_baselines3.common.type_aliases import GymEnv
+
+from sb3_vlog.baseline.baseline import BaselineDQN
+from sb3_vlog.baseline.policies import SuphxPolicy
+from sb3_vlog.common.buffers import OracleReplayBufferSamples
+from sb3_vlog.common.policies import DeterministicQPolicy
+
+
+def oracle_keep_probability(progress: float, fade_fraction: float = 2.0 / 3.0) -> float:
+    """
+    The probability that an oracle element is kept: ``max(1 - progress / fade_fraction, 0)``.
+
+    With the paper's ``fade_fraction = 2/3`` this is ``max(1 - 1.5 t / T, 0)``: the oracle fades
+    out linearly and is gone after two thirds of training.
+
+    :param progress: t / T, the fraction of the training budget done, in [0, 1]
+    :param fade_fraction: the fraction of training after which the oracle is gone
+    """
+    return max(1.0 - progress / fade_fraction, 0.0)
+
+
+class SuphxDQN(BaselineDQN):
+    """
+    The Suphx-style method (Sec. 5.2, App. A): the Baseline network fed ``concat(x, delta * o)``,
+    ``o`` the oracle part and ``delta`` an element-wise Bernoulli gate with keep probability
+    ``g = max(1 - 1.5 t / T, 0)`` (t = env steps so far, T = the ``learn`` budget). Each sampled
+    transition uses the same ``delta`` for x_hat and x_hat'.
+
+    Acting: rollouts during ``learn`` see the faded oracle (a fresh gate at the current ``g`` each
+    step, so after 2/3 of training they see none), while :meth:`predict` (evaluation,
+    deployment) feeds zeros in place of the oracle and never reads it.
+
+    :param policy: ``"MultiInputPolicy"`` or a policy class
+    :param env: the environment (Dict observations: executor keys + ``oracle_keys``)
+    :param fade_fraction: fraction of training after which the oracle is fully dropped (2/3)
+    :param kwargs: the DQN hyperparameters with the paper's defaults, see
+        :class:`~sb3_vlog.common.base.OracleDQNBase`
+    """
+
+    policy_aliases: ClassVar[dict[str, type[DeterministicQPolicy]]] = {"MultiInputPolicy": SuphxPolicy}  # type: ignore[assignment]
+    policy: SuphxPolicy
+
+    def __init__(
+        self,
+        policy: str | type[SuphxPolicy],
+        env: GymEnv | str,
+        fade_fraction: float = 2.0 / 3.0,
+        _init_setup_model: bool = True,
+        **kwargs: Any,
+    ) -> None:
+        if not 0 < fade_fraction <= 1:
+            raise ValueError(f"fade_fraction must be in (0, 1], got {fade_fraction}.")
+        self.fade_fraction = fade_fraction
+        super().__init__(policy, env, _init_setup_model=_init_setup_model, **kwargs)
+
+    @property
+    def keep_probability(self) -> float:
+        """The current probability g that an oracle element is kept."""
+        return oracle_keep_probability(1.0 - self._current_progress_remaining, self.fade_fraction)
+
+    def _gates(self, data: OracleReplayBufferSamples) -> dict[str, th.Tensor]:
+        g = self.keep_probability
+        return {
+            key: th.bernoulli(th.full(data.observations[key].shape, g, device=self.device))
+            for key in self.policy.gated_keys
+        }
+
+    def _sample_action(self, learning_starts: int, action_noise: Any = None, n_envs: int = 1) -> tuple[np.ndarray, np.ndarray]:
+        self.policy.oracle_keep_prob = self.keep_probability  # rollouts see the faded oracle
+        try:
+            return super()._sample_action(learning_starts, action_noise, n_envs)
+        finally:
+            self.policy.oracle_keep_prob = None  # predict() outside rollouts: zeros for the oracle
+
+    def train(self, gradient_steps: int, batch_size: int = 128) -> None:
+        super().train(gradient_steps, batch_size)
+        self.logger.record("train/oracle_keep_probability", self.keep_probability)

@@ -7,7 +7,7 @@ from typing import ClassVar
 import torch as th
 
 from sb3_vlog.baseline.policies import BaselinePolicy
-from sb3_vlog.common.base import OracleDQNBase
+from sb3_vlog.common.base import OracleDQNBase, ValueTerms
 from sb3_vlog.common.buffers import OracleReplayBufferSamples
 from sb3_vlog.common.policies import DeterministicQNetwork, DeterministicQPolicy
 from sb3_vlog.common.td import double_dqn_target
@@ -19,8 +19,8 @@ class BaselineDQN(OracleDQNBase):
     latent layer (Linear(hidden)+ReLU), the same dueling decoder, and the double-DQN TD loss only.
     The oracle keys of the env are never read.
 
-    Its :meth:`train` is also the update rule of the Oracle, Suphx-style and OPD-style methods,
-    which change only what the network reads (:meth:`_gates`) or add a term (:meth:`_extra_loss`).
+    Its :meth:`value_terms` is also the update rule of the Oracle, Suphx-style and OPD-style methods,
+    which change only what the network reads (:meth:`_gates`) or add a regularizer (OPD).
 
     :param policy: ``"MultiInputPolicy"`` or a policy class
     :param env: the environment (Dict observations: executor keys + ``oracle_keys``)
@@ -37,19 +37,12 @@ class BaselineDQN(OracleDQNBase):
         """Gates of the gated (oracle) keys for this batch; none for methods without oracle dropout."""
         return None
 
-    def _extra_loss(self, data: OracleReplayBufferSamples, q_taken: th.Tensor) -> tuple[th.Tensor, dict[str, th.Tensor]]:
-        """A term added to the TD loss (OPD's distillation), with values to log; none here."""
-        return th.zeros((), device=self.device), {}
-
-    def train(self, gradient_steps: int, batch_size: int = 128) -> None:
-        self.policy.set_training_mode(True)
-        self._update_learning_rate(self.policy.optimizer)
-        logs: dict[str, list[th.Tensor]] = {"loss": [], "td_loss": []}
-
-        for _ in range(gradient_steps):
-            data: OracleReplayBufferSamples = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env)  # type: ignore[assignment,union-attr]
-            gates = self._gates(data)  # the same gates for x and x' of a sample
-
+    def value_terms(
+        self, data: OracleReplayBufferSamples, with_target: bool = True, regularizer_scale: float = 1.0
+    ) -> ValueTerms:
+        gates = self._gates(data)  # the same gates for x and x' of a sample
+        target = None
+        if with_target:
             with th.no_grad():
                 # double DQN: a* = argmax_a Q_online(x')[a], y = r + (1 - done) * gamma * Q_target(x')[a*]
                 target = double_dqn_target(
@@ -60,18 +53,5 @@ class BaselineDQN(OracleDQNBase):
                     self.gamma,
                     data.next_action_masks,
                 )
-
-            q_taken = self.q_net.q_values(data.observations, gates).gather(1, data.actions.long())
-            td_loss = 0.5 * (q_taken - target).pow(2).mean()  # mean_batch 0.5 * (Q(x)[a] - y)^2
-            extra, extra_logs = self._extra_loss(data, q_taken)
-            loss = td_loss + extra
-            self._gradient_step(loss)
-
-            logs["loss"].append(loss.detach())
-            logs["td_loss"].append(td_loss.detach())
-            for name, value in extra_logs.items():
-                logs.setdefault(name, []).append(value.detach())
-
-        self._n_updates += gradient_steps
-        self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
-        self._record_means(logs)
+        q_values = self.q_net.q_values(data.observations, gates)
+        return ValueTerms(q_values, target, th.zeros((), device=self.device), {})

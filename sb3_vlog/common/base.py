@@ -3,12 +3,14 @@
 It holds what the methods share and nothing of their losses: the Dict observation contract,
 the paper's default hyperparameters, action masks (epsilon-random actions, greedy argmax and the
 stored next-state mask for the bootstrap target), the replay-buffer choice and the gradient step.
-Each method adds its ``train()``: the update rule.
+Each method adds its :meth:`~OracleDQNBase.value_terms` (its part of the update rule: the Q-values,
+the TD target and a regularizer); the TD regression on top is the same for all, online
+(:meth:`~OracleDQNBase.train`) and offline (``sb3_vlog.offline``).
 """
 
 from __future__ import annotations
 
-from typing import Any, ClassVar, TypeVar
+from typing import Any, ClassVar, NamedTuple, TypeVar
 
 import numpy as np
 import torch as th
@@ -18,7 +20,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
 from stable_baselines3.dqn import DQN
 
-from sb3_vlog.common.buffers import NEXT_ACTION_MASK_KEY, MaskedDictReplayBuffer
+from sb3_vlog.common.buffers import NEXT_ACTION_MASK_KEY, MaskedDictReplayBuffer, OracleReplayBufferSamples
 from sb3_vlog.common.compact_buffer import CompactDictReplayBuffer, compact_buffer_supported
 from sb3_vlog.common.masking import check_action_masks, get_action_masks, is_masking_supported, sample_valid_actions
 from sb3_vlog.common.oracle import DEFAULT_ORACLE_KEYS, ObservationSplit, normalize_oracle_keys
@@ -28,6 +30,22 @@ SelfOracleDQNBase = TypeVar("SelfOracleDQNBase", bound="OracleDQNBase")
 
 MASK_AWARE_BUFFERS: tuple[type[ReplayBuffer], ...] = (MaskedDictReplayBuffer, CompactDictReplayBuffer)
 """Replay buffers that store the next state's action mask (``store_action_masks`` keyword)."""
+
+
+class ValueTerms(NamedTuple):
+    """
+    What one method contributes to a gradient step on a minibatch.
+
+    :param q_values: Q(., a) for every action, (batch, n_actions), with gradient
+    :param target: the TD target y, (batch, 1), without gradient (None when not asked for)
+    :param regularizer: a scalar added to the loss (VLOG: beta * KL; OPD: mu * distillation; else 0)
+    :param logs: scalar tensors to log under ``train/<name>``
+    """
+
+    q_values: th.Tensor
+    target: th.Tensor | None
+    regularizer: th.Tensor
+    logs: dict[str, th.Tensor]
 
 
 class OracleDQNBase(DQN):
@@ -106,6 +124,8 @@ class OracleDQNBase(DQN):
         policy_kwargs["oracle_keys"] = self.oracle_keys
         self.use_action_masks = False
         self._last_action_masks: np.ndarray | None = None
+        self.last_train_stats: dict[str, float] = {}
+        """The means logged by the last ``train()`` call (e.g. ``"loss"``, ``"kl"``)."""
         super().__init__(
             policy,
             env,
@@ -259,6 +279,46 @@ class OracleDQNBase(DQN):
         super()._store_transition(replay_buffer, buffer_action, new_obs, reward, dones, infos)
 
     # --------------------------------------------------------------- training
+    def value_terms(
+        self, data: OracleReplayBufferSamples, with_target: bool = True, regularizer_scale: float = 1.0
+    ) -> ValueTerms:
+        """
+        The method's part of a gradient step on ``data``.
+
+        :param data: a minibatch
+        :param with_target: compute the TD target (offline behaviour cloning needs none)
+        :param regularizer_scale: a factor on the regularizer (behaviour cloning divides VLOG's KL by |A|)
+        """
+        raise NotImplementedError
+
+    def _after_gradient_step(self, terms: ValueTerms) -> None:
+        """Called after each gradient step with its terms (VLOG steps beta here)."""
+
+    def train(self, gradient_steps: int, batch_size: int = 128) -> None:
+        self.policy.set_training_mode(True)
+        self._update_learning_rate(self._optimizers())
+        logs: dict[str, list[th.Tensor]] = {}
+
+        for _ in range(gradient_steps):
+            data: OracleReplayBufferSamples = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env)  # type: ignore[assignment,union-attr]
+            terms = self.value_terms(data)
+            assert terms.target is not None
+            q_taken = terms.q_values.gather(1, data.actions.long())
+            q_loss = 0.5 * (q_taken - terms.target).pow(2).mean()  # mean_batch 0.5 * (Q[a] - y)^2
+            loss = q_loss + terms.regularizer  # VLOG, Eq. 2: L = L_Q + beta * KL
+            self._gradient_step(loss)
+            self._after_gradient_step(terms)  # VLOG, Eq. 3: the beta step
+            for name, value in {"loss": loss, "q_loss": q_loss, **terms.logs}.items():
+                logs.setdefault(name, []).append(value.detach())
+
+        self._n_updates += gradient_steps
+        self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
+        self._record_means(logs)
+
+    def _optimizers(self) -> list[th.optim.Optimizer]:
+        """Every optimizer that follows the learning-rate schedule."""
+        return [self.policy.optimizer]
+
     def _gradient_step(self, loss: th.Tensor) -> None:
         """One step of the policy's optimizer on ``loss`` (clipping only if ``max_grad_norm`` is set)."""
         self.policy.optimizer.zero_grad(set_to_none=True)
@@ -268,11 +328,15 @@ class OracleDQNBase(DQN):
         self.policy.optimizer.step()
 
     def _record_means(self, values: dict[str, list[th.Tensor]]) -> None:
-        """Log the mean of each list of scalar tensors under ``train/<name>`` (one device sync)."""
+        """
+        Log the mean of each list of scalar tensors under ``train/<name>`` (one device sync) and
+        keep them in :attr:`last_train_stats`.
+        """
         names = list(values)
         means = th.stack([th.stack(values[n]).mean() for n in names]).cpu().numpy()
-        for name, mean in zip(names, means, strict=True):
-            self.logger.record(f"train/{name}", float(mean))
+        self.last_train_stats = {name: float(mean) for name, mean in zip(names, means, strict=True)}
+        for name, mean in self.last_train_stats.items():
+            self.logger.record(f"train/{name}", mean)
 
     def learn(
         self: SelfOracleDQNBase,

@@ -114,7 +114,8 @@ class MazeEnv(gym.Env):
     Actions: ``0 = N, 1 = S, 2 = E, 3 = W`` (gym-maze's order); a move into a wall leaves the robot
     in place. Reward: ``+1`` on reaching the goal (the episode terminates), ``-0.001`` for every
     other step. ``info`` holds the true ``"cell"`` (int array ``(x, y)``) and its ``"distance"``
-    (int, steps to the goal).
+    (int, steps to the goal); every step's ``info`` also has ``"is_success"`` (the goal was reached),
+which SB3's ``EvalCallback`` turns into a success rate.
 
     :param max_episode_steps: truncate after this many steps (5000 as in the paper); ``None`` never truncates
     :param render_mode: ``None`` or ``"rgb_array"`` (the maze, the goal in green, the robot in red
@@ -189,6 +190,7 @@ class MazeEnv(gym.Env):
         reward = 1.0 if terminated else -0.001
         truncated = (not terminated) and self.max_episode_steps is not None and self._steps >= self.max_episode_steps
         obs, info = self._observe()
+        info["is_success"] = terminated  # read by SB3's EvalCallback (success rate)
         return obs, reward, terminated, bool(truncated), info
 
     def render(self) -> np.ndarray | None:  # type: ignore[override]

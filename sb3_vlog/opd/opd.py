@@ -10,6 +10,7 @@ from stable_baselines3.common.type_aliases import GymEnv
 
 from sb3_vlog.baseline.baseline import BaselineDQN
 from sb3_vlog.baseline.policies import BaselinePolicy
+from sb3_vlog.common.base import ValueTerms
 from sb3_vlog.common.buffers import OracleReplayBufferSamples
 from sb3_vlog.common.policies import DeterministicQNetwork
 from sb3_vlog.oracle_dqn import OracleDQN
@@ -90,12 +91,16 @@ class OPDDQN(BaselineDQN):
         assert self.teacher_net is not None
         return self.teacher_net
 
-    def _extra_loss(self, data: OracleReplayBufferSamples, q_taken: th.Tensor) -> tuple[th.Tensor, dict[str, th.Tensor]]:
+    def value_terms(
+        self, data: OracleReplayBufferSamples, with_target: bool = True, regularizer_scale: float = 1.0
+    ) -> ValueTerms:
+        terms = super().value_terms(data, with_target)
         teacher = self._ensure_teacher()
         with th.no_grad():
             q_teacher = teacher.q_values(data.observations).gather(1, data.actions.long())  # Q_teacher(x_hat)[a]
-        distill = 0.5 * (q_taken - q_teacher).pow(2).mean()
-        return self.mu * distill, {"distill_loss": distill}
+        q_student = terms.q_values.gather(1, data.actions.long())  # Q_student(x)[a]
+        distill = 0.5 * (q_student - q_teacher).pow(2).mean()
+        return terms._replace(regularizer=regularizer_scale * self.mu * distill, logs={"distill_loss": distill})
 
     def _excluded_save_params(self) -> list[str]:
         return [*super()._excluded_save_params(), "teacher_net", "_pending_teacher"]

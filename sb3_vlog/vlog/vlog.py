@@ -7,7 +7,7 @@ from typing import Any, ClassVar
 import torch as th
 from stable_baselines3.common.type_aliases import GymEnv
 
-from sb3_vlog.common.base import OracleDQNBase
+from sb3_vlog.common.base import OracleDQNBase, ValueTerms
 from sb3_vlog.common.buffers import OracleReplayBufferSamples
 from sb3_vlog.common.td import double_dqn_target
 from sb3_vlog.common.vlog_core import VLOGMixin
@@ -61,45 +61,38 @@ class VLOGDQN(VLOGMixin, OracleDQNBase):
         super()._setup_model()
         self._setup_beta()
 
-    def train(self, gradient_steps: int, batch_size: int = 128) -> None:
-        self.policy.set_training_mode(True)
-        self._update_learning_rate([self.policy.optimizer, *self._beta_optimizers()])
-        logs: dict[str, list[th.Tensor]] = {"loss": [], "q_loss": [], "kl": [], "beta": []}
-
-        for _ in range(gradient_steps):
-            data: OracleReplayBufferSamples = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env)  # type: ignore[assignment,union-attr]
-            beta = self.beta_coef.value
-
+    def value_terms(
+        self, data: OracleReplayBufferSamples, with_target: bool = True, regularizer_scale: float = 1.0
+    ) -> ValueTerms:
+        """
+        VLOG's part of the update (Eq. 2, App. B.1); :meth:`train` adds the Q regression
+        ``L = mean 0.5 * (Q(z)[a] - y)^2 + beta * KL`` and then steps beta (Eq. 3).
+        """
+        beta = self.beta_coef.value  # a constant inside the main loss
+        target = None
+        if with_target:
             with th.no_grad():
-                # Double-DQN target from posterior samples (App. B.1):
-                # z' ~ q_online(z|x_hat'), z'_tar ~ q_target(z|x_hat'), a* = argmax_a Q_online(z'),
+                # double-DQN target from posterior samples:
+                # z' ~ q_online(z|x_hat'), z'_tar ~ q_target(z|x_hat'), a* = argmax_a Q_online(z')[a],
                 # y = r + (1 - done) * gamma * Q_target(z'_tar)[a*]   (masked: invalid actions never chosen)
                 next_q_online = self.q_net.decoder(self.q_net.posterior(data.next_observations).rsample())
                 next_q_target = self.q_net_target.decoder(self.q_net_target.posterior(data.next_observations).rsample())
                 target = double_dqn_target(
                     next_q_online, next_q_target, data.rewards, data.dones, self.gamma, data.next_action_masks
                 )
+        # z ~ q(z|x_hat) by reparameterisation: Q is regressed from posterior samples only
+        posterior = self.q_net.posterior(data.observations)
+        q_values = self.q_net.decoder(posterior.rsample())
+        # KL(q(z|x_hat) || p(z|x)), summed over d_z, mean over the batch: the prior learns only through it
+        kl = self.kl_term(posterior, self.q_net.prior(data.observations))
+        return ValueTerms(q_values, target, regularizer_scale * beta * kl, {"kl": kl, "beta": beta})
 
-            # z ~ q(z|x_hat) by reparameterisation; Q is regressed from posterior samples only
-            posterior = self.q_net.posterior(data.observations)
-            q_taken = self.q_net.decoder(posterior.rsample()).gather(1, data.actions.long())
-            q_loss = 0.5 * (q_taken - target).pow(2).mean()  # mean_batch 0.5 * (Q(z)[a] - y)^2
-            # KL(q(z|x_hat) || p(z|x)), summed over d_z, mean over the batch: the prior learns only here
-            kl = self.kl_term(posterior, self.q_net.prior(data.observations))
-            loss = q_loss + beta * kl  # Eq. 2: L = L_Q + beta * KL
-            self._gradient_step(loss)
+    def _after_gradient_step(self, terms: ValueTerms) -> None:
+        # Eq. 3 on the same batch: J_beta = -log_beta * (log10 KL - log10 KL_target)
+        self.update_beta(terms.logs["kl"])
 
-            # Eq. 3: J_beta = -log_beta * (log10 KL - log10 KL_target), on the same batch
-            self.update_beta(kl)
-
-            logs["loss"].append(loss.detach())
-            logs["q_loss"].append(q_loss.detach())
-            logs["kl"].append(kl.detach())
-            logs["beta"].append(beta)
-
-        self._n_updates += gradient_steps
-        self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
-        self._record_means(logs)
+    def _optimizers(self) -> list[th.optim.Optimizer]:
+        return [self.policy.optimizer, *self._beta_optimizers()]
 
     def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
         return ["policy", "policy.optimizer", *self._beta_state_dicts()], []

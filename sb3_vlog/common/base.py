@@ -25,6 +25,7 @@ from sb3_vlog.common.compact_buffer import CompactDictReplayBuffer, compact_buff
 from sb3_vlog.common.masking import check_action_masks, get_action_masks, is_masking_supported, sample_valid_actions
 from sb3_vlog.common.oracle import DEFAULT_ORACLE_KEYS, ObservationSplit, normalize_oracle_keys
 from sb3_vlog.common.policies import OracleQPolicy
+from sb3_vlog.common.td import double_dqn_target
 
 SelfOracleDQNBase = TypeVar("SelfOracleDQNBase", bound="OracleDQNBase")
 
@@ -36,8 +37,10 @@ class ValueTerms(NamedTuple):
     """
     What one method contributes to a gradient step on a minibatch.
 
-    :param q_values: Q(., a) for every action, (batch, n_actions), with gradient
-    :param target: the TD target y, (batch, 1), without gradient (None when not asked for)
+    :param q_values: Q(., a) for every action, (batch, n_actions), with gradient (a distributional
+        method: its value distribution, e.g. QR-DQN's quantiles, (batch, n_quantiles, n_actions))
+    :param target: the TD target y, (batch, 1), without gradient (None when not asked for;
+        QR-DQN: the target quantiles, (batch, n_quantiles))
     :param regularizer: a scalar added to the loss (VLOG: beta * KL; OPD: mu * distillation; else 0)
     :param logs: scalar tensors to log under ``train/<name>``
     """
@@ -291,6 +294,26 @@ class OracleDQNBase(DQN):
         """
         raise NotImplementedError
 
+    def td_target(self, next_q_online: th.Tensor, next_q_target: th.Tensor, data: OracleReplayBufferSamples) -> th.Tensor:
+        """
+        The TD target from the next state's online and target-network values: double DQN, masked
+        with the next state's action mask. A distributional method overrides it with :meth:`value_loss`.
+
+        :param next_q_online: the online network's values at the next state
+        :param next_q_target: the target network's values at the next state
+        :param data: the minibatch (rewards, dones, next-state masks)
+        """
+        return double_dqn_target(next_q_online, next_q_target, data.rewards, data.dones, self.gamma, data.next_action_masks)
+
+    def value_loss(self, terms: ValueTerms, data: OracleReplayBufferSamples) -> th.Tensor:
+        """
+        The regression of the value on the TD target: ``mean_batch 0.5 * (Q[a] - y)^2`` on the taken
+        action. A distributional method overrides it (e.g. the quantile Huber loss of QR-DQN).
+        """
+        assert terms.target is not None
+        q_taken = terms.q_values.gather(1, data.actions.long())
+        return 0.5 * (q_taken - terms.target).pow(2).mean()
+
     def _after_gradient_step(self, terms: ValueTerms) -> None:
         """Called after each gradient step with its terms (VLOG steps beta here)."""
 
@@ -303,8 +326,7 @@ class OracleDQNBase(DQN):
             data: OracleReplayBufferSamples = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env)  # type: ignore[assignment,union-attr]
             terms = self.value_terms(data)
             assert terms.target is not None
-            q_taken = terms.q_values.gather(1, data.actions.long())
-            q_loss = 0.5 * (q_taken - terms.target).pow(2).mean()  # mean_batch 0.5 * (Q[a] - y)^2
+            q_loss = self.value_loss(terms, data)  # mean_batch 0.5 * (Q[a] - y)^2 (distributional methods: theirs)
             loss = q_loss + terms.regularizer  # VLOG, Eq. 2: L = L_Q + beta * KL
             self._gradient_step(loss)
             self._after_gradient_step(terms)  # VLOG, Eq. 3: the beta step

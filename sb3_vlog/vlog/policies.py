@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Any, Literal
+from typing import Any, ClassVar, Literal
 
 import torch as th
 from gymnasium import spaces
@@ -109,6 +109,8 @@ class VLOGPolicy(OracleQPolicy):
 
     q_net: VLOGQNetwork
     q_net_target: VLOGQNetwork
+    q_net_class: ClassVar[type[VLOGQNetwork]] = VLOGQNetwork
+    """The network class built by :meth:`make_q_net` (a subclass may change what acting reads, e.g. quantiles)."""
 
     def __init__(
         self,
@@ -169,7 +171,7 @@ class VLOGPolicy(OracleQPolicy):
             if self.posterior_features_extractor_kwargs is not None
             else self.features_extractor_kwargs
         )
-        net = VLOGQNetwork(
+        net = self.q_net_class(
             self.observation_space,
             self.action_space,
             prior_keys=self.split.executor_keys,

@@ -9,7 +9,6 @@ from stable_baselines3.common.type_aliases import GymEnv
 
 from sb3_vlog.common.base import OracleDQNBase, ValueTerms
 from sb3_vlog.common.buffers import OracleReplayBufferSamples
-from sb3_vlog.common.td import double_dqn_target
 from sb3_vlog.common.vlog_core import VLOGMixin
 from sb3_vlog.vlog.policies import MultiInputPolicy, VLOGPolicy, VLOGQNetwork
 
@@ -77,9 +76,7 @@ class VLOGDQN(VLOGMixin, OracleDQNBase):
                 # y = r + (1 - done) * gamma * Q_target(z'_tar)[a*]   (masked: invalid actions never chosen)
                 next_q_online = self.q_net.decoder(self.q_net.posterior(data.next_observations).rsample())
                 next_q_target = self.q_net_target.decoder(self.q_net_target.posterior(data.next_observations).rsample())
-                target = double_dqn_target(
-                    next_q_online, next_q_target, data.rewards, data.dones, self.gamma, data.next_action_masks
-                )
+                target = self.td_target(next_q_online, next_q_target, data)
         # z ~ q(z|x_hat) by reparameterisation: Q is regressed from posterior samples only
         posterior = self.q_net.posterior(data.observations)
         q_values = self.q_net.decoder(posterior.rsample())

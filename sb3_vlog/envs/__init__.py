@@ -6,7 +6,9 @@
 - ``sb3_vlog/NoisyMinAtar-{Breakout,Seaquest,SpaceInvaders,Freeway,Asterix}-v0``: MinAtar with
   broken pixels (:class:`~sb3_vlog.envs.minatar.NoisyMinAtarEnv`, needs ``minatar``);
 - ``sb3_vlog/Mahjong-v0``: one seat of Riichi Mahjong (:class:`~sb3_vlog.envs.mahjong.MahjongEnv`,
-  needs ``pymahjong``).
+  needs ``pymahjong``);
+- ``sb3_vlog/OracleHintBandit-v0`` and ``sb3_vlog/MaskedHint-v0``: small toy tasks for tests and
+  examples (:mod:`sb3_vlog.envs.toy`).
 
 Every env has a Dict observation with the executor under ``"observation"`` and the oracle under
 ``"oracle"``. The MinAtar and Mahjong packages are imported only when such an env is built, so this
@@ -30,7 +32,9 @@ MINATAR_GAMES: tuple[str, ...] = ("Breakout", "Seaquest", "SpaceInvaders", "Free
 MAZE_ID = f"{NAMESPACE}/Maze-v0"
 MAHJONG_ID = f"{NAMESPACE}/Mahjong-v0"
 MINATAR_IDS: dict[str, str] = {game: f"{NAMESPACE}/NoisyMinAtar-{game}-v0" for game in MINATAR_GAMES}
-ENV_IDS: tuple[str, ...] = (MAZE_ID, *MINATAR_IDS.values(), MAHJONG_ID)
+HINT_BANDIT_ID = f"{NAMESPACE}/OracleHintBandit-v0"
+MASKED_HINT_ID = f"{NAMESPACE}/MaskedHint-v0"
+ENV_IDS: tuple[str, ...] = (MAZE_ID, *MINATAR_IDS.values(), MAHJONG_ID, HINT_BANDIT_ID, MASKED_HINT_ID)
 """All ids registered by this module."""
 
 
@@ -46,6 +50,8 @@ def register_envs() -> None:
     for game, env_id in MINATAR_IDS.items():
         _register(env_id, "sb3_vlog.envs.minatar:NoisyMinAtarEnv", {"game": game})
     _register(MAHJONG_ID, "sb3_vlog.envs.mahjong:MahjongEnv")
+    _register(HINT_BANDIT_ID, "sb3_vlog.envs.toy:OracleHintBandit")
+    _register(MASKED_HINT_ID, "sb3_vlog.envs.toy:MaskedHintEnv")
 
 
 register_envs()
@@ -54,6 +60,8 @@ register_envs()
 __all__ = [
     "ENVS_EXTRA_HINT",
     "ENV_IDS",
+    "HINT_BANDIT_ID",
+    "MASKED_HINT_ID",
     "MAHJONG_ID",
     "MAZE_ID",
     "MINATAR_IDS",

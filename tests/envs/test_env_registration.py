@@ -5,6 +5,7 @@ import subprocess
 import sys
 
 import gymnasium as gym
+import numpy as np
 import pytest
 
 import sb3_vlog.envs
@@ -23,7 +24,7 @@ def _needs(env_id: str) -> str | None:
 
 
 def test_all_ids_registered():
-    assert len(ENV_IDS) == 7
+    assert len(ENV_IDS) == 9  # 7 paper envs + 2 toy tasks
     for env_id in ENV_IDS:
         assert env_id in gym.registry
     assert set(MINATAR_IDS) == {"Breakout", "Seaquest", "SpaceInvaders", "Freeway", "Asterix"}
@@ -39,7 +40,9 @@ def test_make_gives_the_oracle_contract(env_id):
     assert list(env.observation_space.spaces) == ["observation", "oracle"]
     obs, _ = env.reset(seed=0)
     assert env.observation_space.contains(obs)
-    obs, *_ = env.step(env.action_space.sample())
+    masks = getattr(env.unwrapped, "action_masks", None)
+    action = int(np.flatnonzero(masks())[0]) if masks is not None else env.action_space.sample()
+    obs, *_ = env.step(action)
     assert env.observation_space.contains(obs)
     env.close()
 

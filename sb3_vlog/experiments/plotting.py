@@ -1,0 +1,195 @@
+"""Figures of many runs: learning curves (mean ± SEM over seeds) and the maze latent PCA (Fig. 2C)."""
+
+from __future__ import annotations
+
+import json
+from collections import defaultdict
+from collections.abc import Iterable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch as th
+
+
+@dataclass
+class RunCurve:
+    """One run's evaluations, read from its directory (see :mod:`sb3_vlog.experiments.runner`)."""
+
+    run_dir: Path
+    env_id: str
+    algo: str
+    seed: int
+    timesteps: np.ndarray
+    mean_returns: np.ndarray
+    success_rates: np.ndarray | None
+
+
+def find_runs(paths: Iterable[str | Path]) -> list[RunCurve]:
+    """
+    Every run below ``paths`` (directories holding ``config.json`` and ``evaluations.npz``).
+
+    :raises ValueError: if no run is found
+    """
+    runs: list[RunCurve] = []
+    for root in paths:
+        root = Path(root)
+        if not root.exists():
+            raise ValueError(f"{root} does not exist.")
+        for config_path in sorted(root.rglob("config.json")):
+            run_dir = config_path.parent
+            evaluations = run_dir / "evaluations.npz"
+            if not evaluations.exists():
+                continue
+            config = json.loads(config_path.read_text())
+            data = np.load(evaluations)
+            successes = data["successes"] if "successes" in data.files and data["successes"].size else None
+            runs.append(
+                RunCurve(
+                    run_dir=run_dir,
+                    env_id=config["env_id"],
+                    algo=config["algo"],
+                    seed=int(config["seed"]),
+                    timesteps=data["timesteps"],
+                    mean_returns=data["results"].mean(axis=1),
+                    success_rates=successes.mean(axis=1) if successes is not None else None,
+                )
+            )
+    if not runs:
+        raise ValueError(f"no runs (config.json + evaluations.npz) found below {[str(p) for p in paths]}.")
+    return runs
+
+
+def mean_sem(curves: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    """Mean and standard error over seeds, truncated to the shortest curve (SEM 0 for one seed)."""
+    length = min(len(c) for c in curves)
+    stacked = np.stack([c[:length] for c in curves])
+    sem = stacked.std(axis=0, ddof=1) / np.sqrt(len(curves)) if len(curves) > 1 else np.zeros(length)
+    return stacked.mean(axis=0), sem
+
+
+def plot_learning_curves(
+    runs: list[RunCurve], out_dir: str | Path, metric: str = "return", normalize_by: str | None = None
+) -> list[Path]:
+    """
+    One PNG per env: the mean ± SEM over seeds of each method's evaluation curve.
+
+    :param runs: runs from :func:`find_runs`
+    :param out_dir: where to write ``<env>_<metric>.png``
+    :param metric: ``"return"`` or ``"success"`` (envs that report ``is_success``)
+    :param normalize_by: a method whose final mean return divides every curve (the paper's
+        Fig. 3B uses ``"oracle"``)
+    :return: the written files
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    by_env: dict[str, dict[str, list[RunCurve]]] = defaultdict(lambda: defaultdict(list))
+    for run in runs:
+        by_env[run.env_id][run.algo].append(run)
+    written = []
+    for env_id, methods in by_env.items():
+        scale = 1.0
+        if normalize_by is not None:
+            if normalize_by not in methods:
+                raise ValueError(f"cannot normalise {env_id} by {normalize_by!r}: no such runs (methods: {sorted(methods)}).")
+            scale = float(np.mean([r.mean_returns[-1] for r in methods[normalize_by]]))
+            if scale == 0:
+                raise ValueError(f"cannot normalise {env_id} by {normalize_by!r}: its final mean return is 0.")
+        fig, ax = plt.subplots(figsize=(6, 4))
+        for algo, algo_runs in sorted(methods.items()):
+            if metric == "success":
+                if any(r.success_rates is None for r in algo_runs):
+                    raise ValueError(f"{env_id} runs of {algo} have no success rate; use --metric return.")
+                curves = [r.success_rates for r in algo_runs]  # type: ignore[misc]
+            else:
+                curves = [r.mean_returns / scale for r in algo_runs]
+            mean, sem = mean_sem(curves)  # type: ignore[arg-type]
+            steps = algo_runs[0].timesteps[: len(mean)]
+            ax.plot(steps, mean, label=f"{algo} (n={len(algo_runs)})")
+            ax.fill_between(steps, mean - sem, mean + sem, alpha=0.25)
+        ylabel = {"success": "success rate", "return": "return"}[metric]
+        if normalize_by is not None and metric == "return":
+            ylabel = f"return / final return of {normalize_by}"
+        ax.set(xlabel="env steps", ylabel=ylabel, title=env_id)
+        ax.legend()
+        fig.tight_layout()
+        path = out / f"{env_id.replace('/', '_')}_{metric}.png"
+        fig.savefig(path, dpi=120)
+        plt.close(fig)
+        written.append(path)
+    return written
+
+
+def maze_latents(model: object, noise_draws: int = 20, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """
+    The latent of executor observations over every maze cell (``noise_draws`` noisy readings each).
+
+    VLOG methods give the prior mean of z; the deterministic methods their latent layer.
+
+    :return: the latents (n, d) and each one's distance to the goal (n,)
+    """
+    from sb3_vlog.envs.maze import GOAL, MAZE_CELLS, goal_distances
+
+    distances = goal_distances(MAZE_CELLS, GOAL)
+    rng = np.random.default_rng(seed)
+    width, height = MAZE_CELLS.shape
+    cells = np.array([(x, y) for x in range(width) for y in range(height)] * noise_draws, dtype=np.float32)
+    noisy = cells + rng.uniform(-0.5, 0.5, size=cells.shape).astype(np.float32)
+    policy = model.policy  # type: ignore[attr-defined]
+    obs = {"observation": th.as_tensor(noisy, device=policy.device)}
+    with th.no_grad():
+        net = policy.q_net
+        if hasattr(net, "prior"):
+            z = net.prior(obs).mean
+        else:
+            z = net.latent(net.encode(obs, net.input_keys, net.encoder))
+    dist = distances[cells[:, 0].astype(int), cells[:, 1].astype(int)]
+    return z.cpu().numpy(), dist
+
+
+def pca_2d(x: np.ndarray) -> np.ndarray:
+    """The first two principal components of the rows of ``x``."""
+    centered = x - x.mean(axis=0, keepdims=True)
+    _, _, vt = np.linalg.svd(centered, full_matrices=False)
+    return centered @ vt[:2].T
+
+
+def plot_maze_pca(runs: list[RunCurve], out_dir: str | Path) -> list[Path]:
+    """
+    Fig. 2C: PCA of the latent from executor observations, coloured by distance to the goal, one
+    panel per method (its first seed), for the maze runs that saved a model.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from sb3_vlog.experiments.algos import get_method
+
+    maze_runs: dict[str, RunCurve] = {}
+    for run in sorted(runs, key=lambda r: r.seed):
+        if "Maze" in run.env_id and (run.run_dir / "model.zip").exists() and run.algo not in maze_runs:
+            if run.algo == "oracle":
+                continue  # it needs the oracle to act: no executor-only latent
+            maze_runs[run.algo] = run
+    if not maze_runs:
+        raise ValueError("no maze runs with a saved model.zip: the PCA needs trained maze models.")
+    fig, axes = plt.subplots(1, len(maze_runs), figsize=(4.2 * len(maze_runs) + 1, 3.6), squeeze=False, constrained_layout=True)
+    for ax, (algo, run) in zip(axes[0], sorted(maze_runs.items()), strict=True):
+        model = get_method(algo).algo_class.load(run.run_dir / "model.zip", device="cpu")
+        z, dist = maze_latents(model)
+        xy = pca_2d(z)
+        points = ax.scatter(xy[:, 0], xy[:, 1], c=dist, cmap="viridis", s=4)
+        ax.set(title=f"{algo} (seed {run.seed})", xlabel="PC 1", ylabel="PC 2")
+    fig.colorbar(points, ax=axes[0].tolist(), label="distance to goal")
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / "maze_latent_pca.png"
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return [path]

@@ -1,0 +1,43 @@
+# sb3_vlog developer commands. `make test` and `make main` set up .venv first (idempotent).
+PYTHON ?= python3
+VENV := .venv
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.installed
+
+.PHONY: setup test lint type docs pytest main benchmarks clean
+
+$(STAMP): pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install -q --upgrade pip
+	$(PY) -m pip install -q torch==2.13.0
+	$(PY) -m pip install -q -e ".[dev]"
+	touch $(STAMP)
+
+setup: $(STAMP)
+
+lint: setup
+	$(VENV)/bin/ruff check .
+	$(VENV)/bin/ruff format --check .
+
+type: setup
+	$(VENV)/bin/mypy
+
+docs: setup
+	$(VENV)/bin/sphinx-build -W --keep-going -q -b html docs docs/_build/html
+
+pytest: setup
+	$(PY) -m pytest -n 2 -q --durations=15
+
+# the README's test command: lint, types, the docs build (warnings are errors) and the tests
+test: lint type docs pytest
+
+# the README's main job: a short VLOG-vs-Baseline comparison on the paper's maze (prints results, writes PNGs)
+main: setup
+	$(PY) benchmarks/maze.py --seeds 2 --steps 60000 --learning-starts 5000 --out runs/maze
+
+benchmarks: setup
+	$(PY) benchmarks/memory.py
+	$(PY) benchmarks/throughput.py
+
+clean:
+	rm -rf docs/_build runs plots .pytest_cache .mypy_cache .ruff_cache

@@ -1,0 +1,191 @@
+"""Training throughput (env steps/s): SB3's DQN vs VLOGDQN vs BaselineDQN on noisy MinAtar Breakout.
+
+All three run in this one process, one after another, with the same settings: the paper's MinAtar
+CNN (:class:`~sb3_vlog.MinAtarCNN`) with hidden size 256, batch 128, one gradient step every 4 env
+steps, one torch thread, the same replay-buffer size, target update interval, learning rate, gamma
+and epsilon. SB3's ``DQN`` cannot read a Dict observation, so it gets the executor frame only
+(a wrapper drops the oracle) and a ``[256, 256]`` Q head on the same CNN.
+
+Each algorithm first fills its buffer with ``--warmup`` random-action steps (``learning_starts``);
+the clock starts after the warm-up and runs over the next ``--steps`` env steps, which include the
+gradient steps (one per 4 env steps) and everything SB3's collect loop does per step. On CUDA the
+device is synchronised at both ends of the clock.
+
+The last line is ``vlog/dqn speed ratio: X`` (VLOGDQN's env steps/s over DQN's).
+
+Usage::
+
+    python benchmarks/throughput.py                      # 2,000 warm-up + 4,000 timed steps each
+    python benchmarks/throughput.py --steps 8000 --device cuda
+    python benchmarks/throughput.py --algos vlog dqn     # a subset, in this order
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from collections.abc import Callable
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import torch as th
+from stable_baselines3 import DQN
+from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.callbacks import BaseCallback
+from tqdm import tqdm
+
+import sb3_vlog.envs  # noqa: F401  (registers the env ids)
+from sb3_vlog import VLOGDQN, BaselineDQN, MinAtarCNN
+
+ENV_ID = "sb3_vlog/NoisyMinAtar-Breakout-v0"
+EXECUTOR_KEY = "observation"
+ALGOS = ("dqn", "vlog", "baseline")
+LABELS = {"dqn": "SB3 DQN", "vlog": "VLOGDQN", "baseline": "BaselineDQN"}
+
+
+class ExecutorOnly(gym.ObservationWrapper):
+    """The executor frame of a Dict observation as a Box (what SB3's DQN can read)."""
+
+    def __init__(self, env: gym.Env, key: str = EXECUTOR_KEY) -> None:
+        super().__init__(env)
+        assert isinstance(env.observation_space, gym.spaces.Dict)
+        self.key = key
+        self.observation_space = env.observation_space[key]
+
+    def observation(self, observation: dict[str, np.ndarray]) -> np.ndarray:
+        return observation[self.key]
+
+
+class TimedSteps(BaseCallback):
+    """
+    Starts the clock once ``warmup`` env steps are done and stops it at the end; shows progress.
+
+    :param warmup: env steps before the clock starts
+    :param total: all env steps of the run (for the progress bar)
+    :param label: the progress bar's label
+    :param cuda: synchronise the GPU at both ends of the clock
+    """
+
+    def __init__(self, warmup: int, total: int, label: str, cuda: bool) -> None:
+        super().__init__()
+        self.warmup = warmup
+        self.cuda = cuda
+        self.start: float | None = None
+        self.stop: float | None = None
+        self._bar = tqdm(total=total, desc=label, unit="step", mininterval=1.0, leave=False)
+        self._shown = 0
+
+    def _clock(self) -> float:
+        if self.cuda:
+            th.cuda.synchronize()
+        return time.perf_counter()
+
+    def _on_step(self) -> bool:
+        if self.num_timesteps == self.warmup:
+            self.start = self._clock()
+        if self.num_timesteps - self._shown >= 500:
+            self._bar.update(self.num_timesteps - self._shown)
+            self._shown = self.num_timesteps
+        return True
+
+    def _on_training_end(self) -> None:
+        self.stop = self._clock()
+        self._bar.close()
+
+    @property
+    def seconds(self) -> float:
+        assert self.start is not None and self.stop is not None, "the run ended before the warm-up was over"
+        return self.stop - self.start
+
+
+def common_settings(args: argparse.Namespace) -> dict[str, Any]:
+    """The hyperparameters every algorithm gets."""
+    return dict(
+        learning_rate=1e-4,
+        buffer_size=args.buffer_size,
+        learning_starts=args.warmup,
+        batch_size=128,
+        gamma=0.995,
+        train_freq=4,
+        gradient_steps=1,
+        target_update_interval=4_000,
+        exploration_fraction=0.1,
+        exploration_initial_eps=0.1,
+        exploration_final_eps=0.1,
+        seed=args.seed,
+        device=args.device,
+        verbose=0,
+    )
+
+
+def make_model(algo: str, args: argparse.Namespace) -> BaseAlgorithm:
+    """One freshly built algorithm on a fresh env."""
+    settings = common_settings(args)
+    if algo == "dqn":
+        env = ExecutorOnly(gym.make(ENV_ID))
+        policy_kwargs = dict(features_extractor_class=MinAtarCNN, net_arch=[256, 256])
+        return DQN("CnnPolicy", env, policy_kwargs=policy_kwargs, **settings)
+    env = gym.make(ENV_ID)
+    policy_kwargs = dict(features_extractor_class=MinAtarCNN, hidden_size=256)
+    if algo == "vlog":
+        return VLOGDQN("MultiInputPolicy", env, policy_kwargs=policy_kwargs, **settings)
+    if algo == "baseline":
+        return BaselineDQN("MultiInputPolicy", env, policy_kwargs=policy_kwargs, **settings)
+    raise ValueError(f"unknown algorithm {algo!r}; choose from {list(ALGOS)}.")
+
+
+def steps_per_second(algo: str, args: argparse.Namespace) -> float:
+    """Env steps/s of ``algo`` over ``args.steps`` steps after the warm-up."""
+    model = make_model(algo, args)
+    timer = TimedSteps(args.warmup, args.warmup + args.steps, LABELS[algo], cuda=model.device.type == "cuda")
+    model.learn(args.warmup + args.steps, callback=timer)
+    return args.steps / timer.seconds
+
+
+def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--steps", type=int, default=4_000, help="timed env steps per algorithm, after the warm-up")
+    parser.add_argument("--warmup", type=int, default=2_000, help="random-action env steps first (learning_starts)")
+    parser.add_argument("--buffer-size", type=int, default=100_000, help="replay-buffer size of every algorithm")
+    parser.add_argument("--device", default="cpu", help="torch device: cpu or cuda")
+    parser.add_argument("--threads", type=int, default=1, help="torch.set_num_threads")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--algos", nargs="+", choices=ALGOS, default=list(ALGOS), help="which to run, in this order")
+    args = parser.parse_args(argv)
+    if args.steps < 1 or args.warmup < 1:
+        parser.error(f"--steps and --warmup must be >= 1, got {args.steps} and {args.warmup}")
+    if args.warmup < 128:
+        parser.error(f"--warmup must be >= the batch size 128 (the first gradient step samples a batch), got {args.warmup}")
+    if args.device.startswith("cuda") and not th.cuda.is_available():
+        parser.error("--device cuda was asked for but torch sees no GPU")
+    return args
+
+
+def main(
+    argv: list[str] | None = None, run: Callable[[str, argparse.Namespace], float] = steps_per_second
+) -> dict[str, float]:
+    """
+    Run the benchmark and print the figures.
+
+    :param argv: command-line arguments (default: ``sys.argv``)
+    :param run: measures one algorithm's env steps/s (tests pass a stub)
+    :return: env steps/s per algorithm
+    """
+    args = parse_args(argv)
+    th.set_num_threads(args.threads)
+    print(
+        f"{ENV_ID}, device={args.device}, torch threads={args.threads}, warm-up {args.warmup:,} steps, "
+        f"timed {args.steps:,} steps, batch 128, train_freq 4, buffer {args.buffer_size:,}"
+    )
+    results: dict[str, float] = {}
+    for algo in args.algos:
+        results[algo] = run(algo, args)
+        print(f"{LABELS[algo]:<12} {results[algo]:8.1f} env steps/s")
+    if "vlog" in results and "dqn" in results:
+        print(f"vlog/dqn speed ratio: {results['vlog'] / results['dqn']:.2f}")
+    return results
+
+
+if __name__ == "__main__":
+    main()

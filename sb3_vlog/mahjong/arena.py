@@ -45,8 +45,9 @@ from sb3_vlog.mahjong.env import SeededMahjongEnv, hand_config, hand_seed
 Policy = Callable[[dict[str, np.ndarray], np.ndarray], int]
 PlayerLoader = Callable[[str], Any]
 
-DEFAULT_LOADER: str | None = None
-"""``"module:function"`` used to load a saved model when no loader is given (set by the training code)."""
+DEFAULT_LOADER: str | None = "sb3_vlog.offline.models:load_player"
+"""``"module:function"`` used to load a saved model when no loader is given: sb3_vlog's, which loads
+any saved sb3_vlog model (online or offline) on the CPU and plays it greedily over the legal actions."""
 
 
 class RandomPlayer:
@@ -436,6 +437,9 @@ def run_arena(
             _restore_rng_states(rng_states)
     else:
         from sb3_vlog.mahjong.builder import pool_context
+
+        for spec in players:  # a loader error in a pool's initializer would only restart the workers
+            load_player(spec, loader)
 
         with pool_context().Pool(n_workers, initializer=_init_worker, initargs=(list(players), loader, torch_threads)) as pool:
             for r in pool.imap(_run_match, tasks, chunksize=max(1, min(8, n_matches // (4 * n_workers)))):

@@ -1,7 +1,8 @@
 """The ``sb3-vlog mahjong`` command group.
 
-Sub-commands: ``build-dataset`` (Tenhou logs -> dataset) and ``arena`` (matches between players).
-More sub-commands (training, accuracy) are added through :data:`SUBCOMMANDS`: each entry is a
+Sub-commands: ``build-dataset`` (Tenhou logs -> dataset), ``arena`` (matches between players),
+``train`` (offline CQL / BC training, ``sb3_vlog.offline``) and ``accuracy`` (held-out agreement with
+the recorded actions). More sub-commands are added through :data:`SUBCOMMANDS`: each entry is a
 function that receives the group's sub-parser collection and adds one sub-command, setting
 ``func`` with ``set_defaults``.
 """
@@ -101,13 +102,146 @@ def _run_arena(args: argparse.Namespace) -> int:
     return 0
 
 
-SUBCOMMANDS: list[Callable[[Any], None]] = [_add_build_dataset, _add_arena]
+def _add_train(sub: Any) -> None:
+    from sb3_vlog.offline.models import OFFLINE_HYPERPARAMS
+    from sb3_vlog.offline.run import DEFAULT_REWARD_SCALE
+
+    p = sub.add_parser(
+        "train",
+        help="train a method offline from a dataset (CQL or behaviour cloning)",
+        description="Train a method from an offline dataset with the CQL term (Q-learning + cql_alpha * "
+        "(logsumexp Q - Q[a])) or by behaviour cloning (cross-entropy + KL / |A| for VLOG). The paper's defaults "
+        f"({', '.join(f'{k}={v}' for k, v in OFFLINE_HYPERPARAMS.items())}, MahjongCNN, hidden 1024) are overridden "
+        "with --hp. Writes config.json, tb/ (TensorBoard and progress.csv), checkpoints/, model.zip and result.json "
+        "(held-out accuracy) into --out.",
+    )
+    p.add_argument("--dataset", required=True, help="dataset directory (sb3-vlog mahjong build-dataset)")
+    p.add_argument("--algo", required=True, choices=["vlog", "vlog-no-oracle", "baseline", "oracle", "suphx", "opd"])
+    p.add_argument("--objective", required=True, choices=["cql", "bc"], help="cql (all methods) or bc (not opd)")
+    p.add_argument("--steps", type=int, required=True, help="gradient steps (the paper: 2,000,000)")
+    p.add_argument("--out", required=True, help="run directory")
+    p.add_argument("--teacher", default=None, help="a trained OracleDQN .zip (opd only)")
+    p.add_argument(
+        "--hp",
+        nargs="*",
+        default=[],
+        metavar="KEY=VALUE",
+        help="overrides, e.g. batch_size=256 learning_rate=3e-4 target_update_interval=100 "
+        "policy_kwargs.hidden_size=256; objective settings cql_alpha=1.0 cql_logsumexp_over=all|legal "
+        "bc_logits_over=legal|all",
+    )
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--device", default="auto")
+    p.add_argument(
+        "--reward-scale", type=float, default=DEFAULT_REWARD_SCALE, help="factor on the rewards in points (default 1e-3)"
+    )
+    p.add_argument("--no-augment", action="store_true", help="train without the tile-symmetry augmentation")
+    p.add_argument("--log-interval", type=int, default=100, help="gradient steps between log lines")
+    p.add_argument("--eval-freq", type=int, default=0, help="gradient steps between validation evaluations (0: at the end)")
+    p.add_argument("--eval-records", type=int, default=4096, help="validation records of the periodic evaluations")
+    p.add_argument("--checkpoint-freq", type=int, default=0, help="gradient steps between checkpoints (0: none)")
+    p.add_argument("--threads", type=int, default=None, help="torch CPU threads (default: torch's)")
+    p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    p.add_argument("--verbose", type=int, default=0)
+    p.set_defaults(func=_run_train)
+
+
+def _run_train(args: argparse.Namespace) -> int:
+    from sb3_vlog.experiments.algos import parse_assignments
+    from sb3_vlog.offline.accuracy import AccuracyReport, format_accuracy
+    from sb3_vlog.offline.run import run_offline
+
+    if args.threads is not None:
+        import torch
+
+        torch.set_num_threads(args.threads)
+    try:
+        result = run_offline(
+            args.dataset,
+            args.algo,
+            args.objective,
+            steps=args.steps,
+            out_dir=args.out,
+            hyperparams=parse_assignments(args.hp),
+            teacher=args.teacher,
+            seed=args.seed,
+            device=args.device,
+            reward_scale=args.reward_scale,
+            augment=not args.no_augment,
+            log_interval=args.log_interval,
+            eval_freq=args.eval_freq,
+            eval_max_records=args.eval_records,
+            checkpoint_freq=args.checkpoint_freq,
+            progress_bar=not args.no_progress,
+            verbose=args.verbose,
+        )
+    except (FileNotFoundError, ValueError) as err:
+        print(f"sb3-vlog mahjong train: {err}", file=sys.stderr)
+        return 2
+    stats = ", ".join(f"{k} {v:.4g}" for k, v in result.final_stats.items())
+    print(f"{args.algo} {args.objective}: {result.steps} gradient steps in {result.wall_time_s:.0f} s; last {stats}")
+    if result.accuracy is not None:
+        acc = result.accuracy
+        report = AccuracyReport(acc["split"], acc["records"], acc["correct"], acc["random_legal"], acc["per_type"])
+        print(f"held-out ({report.split}) top-1 agreement with the recorded actions:")
+        print(format_accuracy(report))
+    print(f"written to {Path(args.out).resolve()} (model.zip, tb/, result.json)")
+    return 0
+
+
+def _add_accuracy(sub: Any) -> None:
+    p = sub.add_parser(
+        "accuracy",
+        help="top-1 agreement of a model with the recorded actions, per decision type",
+        description="Greedy action over the legal actions (model.predict with the action mask, deterministic) on "
+        "every record of a split (default: validation, held out by game), compared with the action taken in the "
+        "log; overall and per decision type, beside the expected agreement of a random legal action. The model "
+        "sees the executor observation only (the Oracle method also gets the oracle, which it acts on).",
+    )
+    p.add_argument("model", metavar="MODEL", help="a saved sb3_vlog model (.zip)")
+    p.add_argument("--dataset", required=True, help="dataset directory")
+    p.add_argument("--split", default="validation", choices=["validation", "train"])
+    p.add_argument("--batch-size", type=int, default=4096, help="records per predict call")
+    p.add_argument("--max-records", type=int, default=None, help="evaluate only the first records of the split")
+    p.add_argument("--device", default="auto")
+    p.add_argument("--json", default=None, help="also write the report to this JSON file")
+    p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    p.set_defaults(func=_run_accuracy)
+
+
+def _run_accuracy(args: argparse.Namespace) -> int:
+    import json
+
+    from sb3_vlog.mahjong.dataset import MahjongDataset
+    from sb3_vlog.offline.accuracy import evaluate_accuracy, format_accuracy
+    from sb3_vlog.offline.models import load_model
+
+    try:
+        model = load_model(args.model, device=args.device)
+        dataset = MahjongDataset(args.dataset, device="cpu")
+        if dataset.n_records(args.split) == 0:
+            raise ValueError(f"the {args.split!r} split of {args.dataset} has no records.")
+        report = evaluate_accuracy(
+            model, dataset, args.split, batch_size=args.batch_size, max_records=args.max_records, progress=not args.no_progress
+        )
+    except (FileNotFoundError, ValueError) as err:
+        print(f"sb3-vlog mahjong accuracy: {err}", file=sys.stderr)
+        return 2
+    print(f"{args.model} ({type(model).__name__}) on {args.dataset}, {args.split} split: {report.records} records")
+    print(format_accuracy(report))
+    if args.json:
+        Path(args.json).write_text(json.dumps(report.to_dict(), indent=2))
+        print(f"written: {args.json}")
+    return 0
+
+
+SUBCOMMANDS: list[Callable[[Any], None]] = [_add_build_dataset, _add_arena, _add_train, _add_accuracy]
 """Functions that each add one ``sb3-vlog mahjong`` sub-command; append yours to add more."""
 
 
 def register(subparsers: Any) -> None:
     """Add the ``mahjong`` command group to the ``sb3-vlog`` parser."""
-    parser = subparsers.add_parser("mahjong", help="offline Mahjong: datasets from Tenhou logs, matches")
+    parser = subparsers.add_parser("mahjong", help="offline Mahjong: datasets from Tenhou logs, training, accuracy, matches")
     sub = parser.add_subparsers(dest="mahjong_command", metavar="SUBCOMMAND")
     sub.required = True
     for add in SUBCOMMANDS:

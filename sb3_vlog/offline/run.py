@@ -1,0 +1,143 @@
+"""One offline run: a method, an objective and a dataset, written to a run directory (see ``trainer``)."""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from stable_baselines3.common.utils import get_device
+
+from sb3_vlog.mahjong.dataset import MahjongDataset
+from sb3_vlog.offline.models import OFFLINE_CONFIG_KEY, make_offline_model, offline_hyperparams
+from sb3_vlog.offline.objectives import OBJECTIVE_KEYS, make_objective
+from sb3_vlog.offline.trainer import OfflineTrainer, OfflineTrainResult
+from sb3_vlog.version import __version__
+
+DEFAULT_REWARD_SCALE = 1e-3
+"""Rewards (the hand's point change) in thousands of points: a mangan is -8 or +8."""
+
+
+def split_hyperparams(objective: str, hyperparams: dict[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
+    """
+    Separate the objective's settings (``cql_alpha``, ``cql_logsumexp_over``, ``bc_logits_over``)
+    from the algorithm's arguments.
+
+    :raises ValueError: for a setting of the other objective
+    """
+    algo_hp, objective_hp = {}, {}
+    for key, value in hyperparams.items():
+        owner = next((name for name, keys in OBJECTIVE_KEYS.items() if key in keys), None)
+        if owner is None:
+            algo_hp[key] = value
+        elif owner != objective:
+            raise ValueError(f"{key} is a setting of the {owner!r} objective, but this run uses {objective!r}.")
+        else:
+            objective_hp[key] = value
+    return algo_hp, objective_hp
+
+
+def _jsonable(value: Any) -> Any:
+    if isinstance(value, dict):
+        return {str(k): _jsonable(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_jsonable(v) for v in value]
+    if isinstance(value, type):
+        return f"{value.__module__}:{value.__qualname__}"
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, int | float | str | bool) or value is None:
+        return value
+    return repr(value)
+
+
+def run_offline(
+    dataset: str | os.PathLike[str] | MahjongDataset,
+    algo: str,
+    objective: str = "cql",
+    steps: int = 2_000_000,
+    out_dir: str | os.PathLike[str] | None = None,
+    hyperparams: dict[str, Any] | None = None,
+    teacher: str | os.PathLike[str] | None = None,
+    seed: int = 0,
+    device: str = "auto",
+    reward_scale: float = DEFAULT_REWARD_SCALE,
+    augment: bool = True,
+    log_interval: int = 100,
+    eval_freq: int = 0,
+    eval_max_records: int | None = 4096,
+    checkpoint_freq: int = 0,
+    progress_bar: bool = True,
+    verbose: int = 0,
+) -> OfflineTrainResult:
+    """
+    Train method ``algo`` on a Mahjong dataset with an offline objective.
+
+    :param dataset: a dataset directory or a :class:`~sb3_vlog.mahjong.dataset.MahjongDataset`
+        (whose own reward scale, device and seed are then used)
+    :param algo: ``vlog``, ``vlog-no-oracle``, ``baseline``, ``oracle``, ``suphx`` or ``opd``
+    :param objective: ``"cql"`` or ``"bc"`` (not for ``opd``)
+    :param steps: gradient steps (the paper: 2M)
+    :param out_dir: the run directory (``None``: nothing written)
+    :param hyperparams: overrides of the algorithm's offline defaults
+        (:func:`~sb3_vlog.offline.models.offline_hyperparams`; ``policy_kwargs.hidden_size=256``, ...)
+        and the objective's settings (``cql_alpha``, ``cql_logsumexp_over``, ``bc_logits_over``)
+    :param teacher: path of a trained OracleDQN (``opd`` only)
+    :param seed: seed of the model and of the sampling
+    :param device: torch device
+    :param reward_scale: factor on the stored rewards (points); the CQL term's weight relative to
+        the TD loss depends on it
+    :param augment: tile-symmetry augmentation of the training samples
+    :param log_interval: gradient steps between log lines
+    :param eval_freq: gradient steps between validation evaluations (0: only at the end)
+    :param eval_max_records: validation records used by the periodic evaluations (the final one uses all)
+    :param checkpoint_freq: gradient steps between checkpoints (0: none)
+    :param progress_bar: show a progress bar
+    :param verbose: 1 prints the logged scalars
+    """
+    algo_hp, objective_hp = split_hyperparams(objective, dict(hyperparams or {}))
+    objective_obj = make_objective(objective, **objective_hp)
+    if isinstance(dataset, MahjongDataset):
+        ds = dataset
+    else:
+        ds = MahjongDataset(dataset, device=get_device(device), reward_scale=reward_scale, seed=seed)
+    model = make_offline_model(algo, ds.observation_space, ds.action_space, algo_hp, teacher, seed, device, verbose)
+    objective_obj.check_model(model)
+    cls = type(model)
+    config = {
+        "algo": algo,
+        "algo_class": f"{cls.__module__}:{cls.__qualname__}",
+        "objective": objective_obj.name,
+        **objective_obj.params(),
+        "steps": steps,
+        "dataset": str(Path(ds.path).resolve()),
+        "dataset_records": {"train": ds.n_records("train"), "validation": ds.n_records("validation")},
+        "reward_scale": ds.reward_scale,
+        "augment": augment,
+        "seed": seed,
+        "teacher": None if teacher is None else str(teacher),
+        "sb3_vlog_version": __version__,
+    }
+    setattr(model, OFFLINE_CONFIG_KEY, _jsonable(config))  # saved with the model: how it was trained
+    out = Path(out_dir) if out_dir is not None else None
+    if out is not None:
+        out.mkdir(parents=True, exist_ok=True)
+        full = {**config, "hyperparams": offline_hyperparams(algo, algo_hp)}
+        (out / "config.json").write_text(json.dumps(_jsonable(full), indent=2))
+    trainer = OfflineTrainer(
+        model,
+        ds,
+        objective_obj,
+        augment=augment,
+        log_interval=log_interval,
+        eval_freq=eval_freq,
+        eval_max_records=eval_max_records,
+        checkpoint_freq=checkpoint_freq,
+        out_dir=out,
+        tb_log_name=f"{algo}_{objective_obj.name}",
+        progress_bar=progress_bar,
+        verbose=verbose,
+    )
+    return trainer.train(steps)

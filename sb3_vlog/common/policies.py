@@ -194,12 +194,44 @@ class OracleQPolicy(BasePolicy):
         masks = None
         if action_masks is not None:
             masks = th.as_tensor(check_action_masks(action_masks, n_batch, self.n_actions), device=self.device)
-        with th.no_grad():
+        with th.inference_mode():
             actions = self._predict(obs_tensor, deterministic=deterministic, action_masks=masks)
         out = actions.cpu().numpy().reshape((-1, *self.action_space.shape))  # type: ignore[misc]
         if not vectorized:
             out = out.squeeze(axis=0)
         return out, state
+
+    def obs_to_tensor(self, observation: np.ndarray | dict[str, np.ndarray]) -> tuple[PyTorchObs, bool]:
+        """
+        Turn a Dict observation (single or vectorized) into a batch of tensors, as SB3's
+        ``obs_to_tensor`` does, without its deep copy when every key already has its space's shape
+        (single) or a leading batch dimension (vectorized); other inputs (e.g. channels-last
+        images to transpose, wrong shapes) go through SB3's version and its checks.
+
+        :param observation: the observation
+        :return: the tensors and whether the observation is vectorized
+        """
+        if not isinstance(observation, dict) or not isinstance(self.observation_space, spaces.Dict):
+            return super().obs_to_tensor(observation)
+        arrays: dict[str, np.ndarray] = {}
+        vectorized: bool | None = None
+        for key, value in observation.items():
+            space = self.observation_space.spaces.get(key)
+            arr = np.asarray(value)
+            if space is None or space.shape is None:
+                return super().obs_to_tensor(observation)
+            if arr.shape == space.shape:
+                key_vectorized = False
+            elif arr.shape[1:] == space.shape:
+                key_vectorized = True
+            else:
+                return super().obs_to_tensor(observation)  # SB3 transposes images or explains the shape error
+            if vectorized is not None and key_vectorized != vectorized:
+                return super().obs_to_tensor(observation)
+            vectorized = key_vectorized
+            arrays[key] = arr.reshape((-1, *space.shape))
+        # th.as_tensor shares the numpy memory on CPU: the networks never write into their inputs
+        return {key: th.as_tensor(arr, device=self.device) for key, arr in arrays.items()}, bool(vectorized)
 
     def batch_size_of(self, observation: dict[str, Any]) -> tuple[int, bool]:
         """The number of observations in ``observation`` and whether it is vectorized."""
@@ -211,6 +243,13 @@ class OracleQPolicy(BasePolicy):
         return (arr.shape[0] if vectorized else 1), vectorized
 
     def set_training_mode(self, mode: bool) -> None:
+        """
+        Put the online network in training (``True``) or evaluation mode; the module walk is
+        skipped when the policy and the network already are in that mode (``predict`` asks for
+        evaluation mode at every env step).
+        """
+        if self.training == mode and self.q_net.training == mode:
+            return
         self.q_net.set_training_mode(mode)
         self.training = mode
 

@@ -1,0 +1,63 @@
+"""The speed-ups of the hot path give what SB3's general code gives: acting tensors, modes, the optimizer."""
+
+import numpy as np
+import pytest
+import torch as th
+from gymnasium import spaces
+from stable_baselines3.common.policies import BasePolicy
+
+from sb3_vlog import VLOGDQN, BaselineDQN
+from sb3_vlog.envs.toy import OracleHintBandit
+
+
+def toy_model(cls=VLOGDQN) -> VLOGDQN:
+    return cls(
+        "MultiInputPolicy",
+        OracleHintBandit(n_contexts=8, n_actions=4),
+        learning_starts=20,
+        seed=0,
+        policy_kwargs=dict(hidden_size=16),
+    )
+
+
+def test_obs_to_tensor_matches_sb3() -> None:
+    policy = toy_model().policy
+    space = policy.observation_space
+    assert isinstance(space, spaces.Dict)
+    single = {k: sub.sample() for k, sub in space.spaces.items()}
+    batch = {k: np.stack([sub.sample() for _ in range(3)]) for k, sub in space.spaces.items()}
+    for obs in (single, batch, {"observation": single["observation"]}):
+        ours, ours_vec = policy.obs_to_tensor(obs)
+        ref, ref_vec = BasePolicy.obs_to_tensor(policy, obs)
+        assert ours_vec == ref_vec
+        assert isinstance(ours, dict) and isinstance(ref, dict) and ours.keys() == ref.keys()
+        for key in ref:
+            assert ours[key].dtype == ref[key].dtype and ours[key].shape == ref[key].shape
+            th.testing.assert_close(ours[key], ref[key])
+    # a wrong shape still gets SB3's explanation
+    with pytest.raises(ValueError, match="observation"):
+        policy.obs_to_tensor({"observation": np.zeros((2, 3, 5), dtype=np.float32)})
+
+
+def test_predict_leaves_the_observation_unchanged() -> None:
+    model = toy_model()
+    obs = {k: np.array(v) for k, v in model.observation_space.sample().items()}
+    before = {k: v.copy() for k, v in obs.items()}
+    model.predict(obs, deterministic=True)
+    for key, value in before.items():
+        np.testing.assert_array_equal(obs[key], value)
+
+
+@pytest.mark.parametrize("cls", [VLOGDQN, BaselineDQN])
+def test_training_mode_follows_predict_and_train(cls) -> None:
+    model = toy_model(cls)
+    model.learn(40)
+    policy = model.policy
+    model.predict(model.observation_space.sample(), deterministic=True)
+    assert not policy.training and not policy.q_net.training
+    assert all(not m.training for m in policy.q_net.modules())
+    model.train(gradient_steps=1, batch_size=8)
+    assert policy.training and all(m.training for m in policy.q_net.modules())
+    assert all(not m.training for m in policy.q_net_target.modules())
+    model.predict(model.observation_space.sample(), deterministic=True)
+    assert all(not m.training for m in policy.q_net.modules())

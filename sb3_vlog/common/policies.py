@@ -60,7 +60,8 @@ class OracleQPolicy(BasePolicy):
     :param features_extractor_kwargs: keyword arguments of the encoder
     :param normalize_images: divide image observations by 255 (SB3's convention)
     :param optimizer_class: the optimizer (Adam, as the paper)
-    :param optimizer_kwargs: its keyword arguments, excluding the learning rate
+    :param optimizer_kwargs: its keyword arguments, excluding the learning rate; Adam runs its
+        fused implementation (``fused=True``) unless they set ``fused`` or ``foreach``
     """
 
     q_net: OracleQNetwork
@@ -145,8 +146,18 @@ class OracleQPolicy(BasePolicy):
         self.q_net_target.load_state_dict(self.q_net.state_dict())
         self.q_net_target.set_training_mode(False)
         self.optimizer = self.optimizer_class(  # type: ignore[call-arg]
-            self.q_net.parameters(), lr=lr_schedule(1), **self.optimizer_kwargs
+            self.q_net.parameters(), lr=lr_schedule(1), **self._optimizer_build_kwargs()
         )
+
+    def _optimizer_build_kwargs(self) -> dict[str, Any]:
+        """
+        ``optimizer_kwargs``, with Adam's fused implementation unless they choose one (``fused``
+        or ``foreach``): the same update, in one kernel call instead of one per parameter tensor.
+        """
+        kwargs = dict(self.optimizer_kwargs)
+        if self.optimizer_class in (th.optim.Adam, th.optim.AdamW) and not {"fused", "foreach"} & kwargs.keys():
+            kwargs["fused"] = True
+        return kwargs
 
     def forward(self, obs: PyTorchObs, deterministic: bool = True) -> th.Tensor:
         return self._predict(obs, deterministic=deterministic)

@@ -61,3 +61,15 @@ def test_training_mode_follows_predict_and_train(cls) -> None:
     assert all(not m.training for m in policy.q_net_target.modules())
     model.predict(model.observation_space.sample(), deterministic=True)
     assert all(not m.training for m in policy.q_net.modules())
+
+
+def test_adam_is_fused_unless_the_kwargs_choose() -> None:
+    assert toy_model().policy.optimizer.param_groups[0]["fused"]
+    model = VLOGDQN(
+        "MultiInputPolicy",
+        OracleHintBandit(n_contexts=8, n_actions=4),
+        policy_kwargs=dict(hidden_size=16, optimizer_kwargs=dict(foreach=True)),
+    )
+    group = model.policy.optimizer.param_groups[0]
+    assert group["foreach"] and not group["fused"]
+    assert model.policy.optimizer_kwargs == dict(foreach=True)  # what is saved is what the user gave

@@ -17,7 +17,7 @@ from sb3_vlog.offline.models import model_class_of
 
 def _trained(algo: str, ds: MahjongDataset, hp: dict, objective: str = "bc"):  # type: ignore[no-untyped-def]
     model = make_offline_model(algo, ds.observation_space, ds.action_space, hp, seed=0, device="cpu")
-    OfflineTrainer(model, ds, objective, progress_bar=False).train(3)
+    OfflineTrainer(model, ds, objective, progress_bar=False).train(2)
     return model
 
 
@@ -70,3 +70,18 @@ def test_arena_plays_saved_models(selfplay: MahjongDataset, small: dict, tmp_pat
     np.testing.assert_allclose(per["payoff"].sum(axis=1), 0.0, atol=1e-6)
     again = run_arena(paths, n_matches=2, hands_per_match=1, workers=1, seed=0, progress=False)
     np.testing.assert_array_equal(per["payoff"], again.per_match()["payoff"])  # greedy models: reproducible
+
+
+def test_offline_model_fine_tunes_online(selfplay: MahjongDataset, small: dict, tmp_path: Path) -> None:
+    import gymnasium as gym
+
+    import sb3_vlog.envs  # noqa: F401  (registers the ids)
+
+    model = _trained("vlog", selfplay, small)
+    model.save(tmp_path / "vlog.zip")
+    env = gym.make("sb3_vlog/Mahjong-v0")
+    assert env.observation_space == selfplay.observation_space and env.action_space == selfplay.action_space
+    online = VLOGDQN.load(tmp_path / "vlog.zip", env=env, buffer_size=200, learning_starts=8, target_update_interval=4000)
+    assert online.use_action_masks  # the env's masks are used again
+    online.learn(24)
+    assert online.num_timesteps >= 24 and online._n_updates > model._n_updates

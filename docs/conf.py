@@ -5,7 +5,7 @@ import sys
 
 sys.path.insert(0, os.path.abspath(".."))
 
-from sb3_vlog.version import __version__  # noqa: E402
+from sb3_vlog.version import __version__
 
 project = "sb3_vlog"
 author = "sb3_vlog developers"

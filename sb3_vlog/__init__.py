@@ -3,21 +3,21 @@
 from sb3_vlog.baseline import BaselineDQN
 from sb3_vlog.common.oracle import OracleObservationWrapper
 from sb3_vlog.common.torch_layers import MahjongCNN, MinAtarCNN, MLPEncoder
-from sb3_vlog.version import __version__
 from sb3_vlog.opd import OPDDQN
 from sb3_vlog.oracle_dqn import OracleDQN
 from sb3_vlog.suphx import SuphxDQN
+from sb3_vlog.version import __version__
 from sb3_vlog.vlog import VLOGDQN
 
 __all__ = [
-    "BaselineDQN",
     "OPDDQN",
-    "OracleDQN",
-    "SuphxDQN",
+    "VLOGDQN",
+    "BaselineDQN",
     "MLPEncoder",
     "MahjongCNN",
     "MinAtarCNN",
+    "OracleDQN",
     "OracleObservationWrapper",
-    "VLOGDQN",
+    "SuphxDQN",
     "__version__",
 ]

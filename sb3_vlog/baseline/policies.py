@@ -65,6 +65,8 @@ class SuphxPolicy(DeterministicQPolicy):
         gates = None
         if self.oracle_keep_prob is not None:
             assert isinstance(obs, dict)
-            gates = {k: th.bernoulli(th.full(obs[k].shape, self.oracle_keep_prob, device=self.device)) for k in self.gated_keys}
+            gates = {
+                k: th.bernoulli(th.full(obs[k].shape, self.oracle_keep_prob, device=self.device)) for k in self.gated_keys
+            }
         q_values = apply_action_mask(self.q_net.q_values(obs, gates), action_masks)
         return q_values.argmax(dim=1).reshape(-1)

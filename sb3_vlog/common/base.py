@@ -86,7 +86,7 @@ class OracleDQNBase(DQN):
     :param _init_setup_model: whether or not to build the network at the creation of the instance
     """
 
-    policy: OracleQPolicy
+    policy: OracleQPolicy  # type: ignore[assignment]
     policy_aliases: ClassVar[dict[str, type[OracleQPolicy]]] = {}  # type: ignore[assignment]
 
     def __init__(
@@ -130,7 +130,7 @@ class OracleDQNBase(DQN):
         self.last_train_stats: dict[str, float] = {}
         """The means logged by the last ``train()`` call (e.g. ``"loss"``, ``"kl"``)."""
         super().__init__(
-            policy,
+            policy,  # type: ignore[arg-type]
             env,
             learning_rate=learning_rate,
             buffer_size=buffer_size,

@@ -59,10 +59,7 @@ def sample_valid_actions(masks: np.ndarray, rng: np.random.Generator | None = No
     :param masks: boolean masks, every row with at least one True
     :param rng: random generator; ``None`` uses numpy's global one (seeded by SB3's ``set_random_seed``)
     """
-    if rng is None:
-        u = np.random.random_sample(masks.shape[0])
-    else:
-        u = rng.random(masks.shape[0])
+    u = np.random.random_sample(masks.shape[0]) if rng is None else rng.random(masks.shape[0])
     counts = masks.sum(axis=1)
     pick = np.minimum((u * counts).astype(np.int64), counts - 1)
     # index of the pick-th True in each row

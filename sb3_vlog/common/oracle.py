@@ -205,9 +205,7 @@ class OracleObservationWrapper(gym.Wrapper):
         base = env.observation_space
         if isinstance(base, spaces.Dict):
             if oracle_key in base.spaces:
-                raise ValueError(
-                    f"the env's Dict observation already has the key {oracle_key!r}; choose another oracle_key."
-                )
+                raise ValueError(f"the env's Dict observation already has the key {oracle_key!r}; choose another oracle_key.")
             entries = dict(base.spaces)
             self._dict_obs = True
         else:

@@ -57,7 +57,7 @@ class OracleHintBandit(gym.Env):
                 "oracle": spaces.Box(0.0, 1.0, (n_actions,), np.float32),
             }
         )
-        self.action_space = spaces.Discrete(n_actions)
+        self.action_space: spaces.Discrete = spaces.Discrete(n_actions)
         self._context = 0
 
     def _obs(self) -> dict[str, np.ndarray]:
@@ -108,7 +108,7 @@ class MaskedHintEnv(gym.Env):
                 "oracle": spaces.Box(0.0, 1.0, (n_actions,), np.float32),
             }
         )
-        self.action_space = spaces.Discrete(n_actions)
+        self.action_space: spaces.Discrete = spaces.Discrete(n_actions)
         self._mask = np.ones(n_actions, dtype=bool)
         self._best = 0
         self._t = 0

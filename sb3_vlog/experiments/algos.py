@@ -58,17 +58,15 @@ def get_method(name: str) -> MethodSpec:
     return METHODS[name]
 
 
-_OPTIONAL_METHOD_MODULES = ("sb3_vlog.qrdqn",)
+_METHOD_MODULES = ("sb3_vlog.qrdqn",)
+"""Modules that register more methods when imported (imported on first use: they import this module)."""
 
 
 def _load_optional_methods() -> None:
     import importlib
 
-    for module in _OPTIONAL_METHOD_MODULES:
-        try:
-            importlib.import_module(module)
-        except ImportError:
-            pass
+    for module in _METHOD_MODULES:
+        importlib.import_module(module)
 
 
 def method_names() -> list[str]:

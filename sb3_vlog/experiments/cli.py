@@ -23,8 +23,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     train.add_argument("--teacher", default=None, help="path of a trained OracleDQN model (opd only)")
     train.add_argument("--out", default=None, help="run directory (default runs/<env>/<algo>/seed_<seed>)")
     train.add_argument(
-        "--hp", nargs="*", default=[], metavar="KEY=VALUE", help="hyperparameter overrides, e.g. learning_starts=1000 "
-        "policy_kwargs.hidden_size=64"
+        "--hp",
+        nargs="*",
+        default=[],
+        metavar="KEY=VALUE",
+        help="hyperparameter overrides, e.g. learning_starts=1000 policy_kwargs.hidden_size=64",
     )
     train.add_argument("--env-kwargs", nargs="*", default=[], metavar="KEY=VALUE", help="gymnasium.make arguments")
     train.add_argument("--eval-freq", type=int, default=None, help="env steps between evaluations")

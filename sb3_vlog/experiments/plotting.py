@@ -144,10 +144,7 @@ def maze_latents(model: object, noise_draws: int = 20, seed: int = 0) -> tuple[n
     obs = {"observation": th.as_tensor(noisy, device=policy.device)}
     with th.no_grad():
         net = policy.q_net
-        if hasattr(net, "prior"):
-            z = net.prior(obs).mean
-        else:
-            z = net.latent(net.encode(obs, net.input_keys, net.encoder))
+        z = net.prior(obs).mean if hasattr(net, "prior") else net.latent(net.encode(obs, net.input_keys, net.encoder))
     dist = distances[cells[:, 0].astype(int), cells[:, 1].astype(int)]
     return z.cpu().numpy(), dist
 
@@ -179,7 +176,9 @@ def plot_maze_pca(runs: list[RunCurve], out_dir: str | Path) -> list[Path]:
             maze_runs[run.algo] = run
     if not maze_runs:
         raise ValueError("no maze runs with a saved model.zip: the PCA needs trained maze models.")
-    fig, axes = plt.subplots(1, len(maze_runs), figsize=(4.2 * len(maze_runs) + 1, 3.6), squeeze=False, constrained_layout=True)
+    fig, axes = plt.subplots(
+        1, len(maze_runs), figsize=(4.2 * len(maze_runs) + 1, 3.6), squeeze=False, constrained_layout=True
+    )
     for ax, (algo, run) in zip(axes[0], sorted(maze_runs.items()), strict=True):
         model = get_method(algo).algo_class.load(run.run_dir / "model.zip", device="cpu")
         z, dist = maze_latents(model)

@@ -167,7 +167,9 @@ def run_experiment(
         env_id, algo, env, seed, hyperparams, teacher, str(out / "tb") if out is not None else None, verbose, device
     )
     if out is not None:
-        config = dict(env_id=env_id, algo=algo, seed=seed, steps=steps, hyperparams=hyperparams or {}, env_kwargs=env_kwargs or {})
+        config = dict(
+            env_id=env_id, algo=algo, seed=seed, steps=steps, hyperparams=hyperparams or {}, env_kwargs=env_kwargs or {}
+        )
         (out / "config.json").write_text(json.dumps(_jsonable(config), indent=2))
 
     freq = eval_freq or default_eval_freq(steps)

@@ -67,13 +67,16 @@ class OPDDQN(BaselineDQN):
             self.teacher_path = os.fspath(teacher)
             teacher = OracleDQN.load(self.teacher_path, device=self.device)
         if not isinstance(teacher, OracleDQN):
-            raise ValueError(f"the OPD teacher must be an OracleDQN (or the path of a saved one), got {type(teacher).__name__}.")
+            raise ValueError(
+                f"the OPD teacher must be an OracleDQN (or the path of a saved one), got {type(teacher).__name__}."
+            )
         if teacher.action_space != self.action_space:
             raise ValueError(f"teacher action space {teacher.action_space} differs from the student's {self.action_space}.")
         if teacher.observation_space != self.observation_space or tuple(teacher.oracle_keys) != tuple(self.oracle_keys):
             raise ValueError(
                 "the teacher was trained on another observation space or oracle keys: "
-                f"teacher {teacher.observation_space} / {teacher.oracle_keys}, student {self.observation_space} / {self.oracle_keys}."
+                f"teacher {teacher.observation_space} / {teacher.oracle_keys}, "
+                f"student {self.observation_space} / {self.oracle_keys}."
             )
         net = teacher.q_net.to(self.device)
         net.set_training_mode(False)

@@ -69,8 +69,7 @@ class SuphxDQN(BaselineDQN):
     def _gates(self, data: OracleReplayBufferSamples) -> dict[str, th.Tensor]:
         g = self.keep_probability
         return {
-            key: th.bernoulli(th.full(data.observations[key].shape, g, device=self.device))
-            for key in self.policy.gated_keys
+            key: th.bernoulli(th.full(data.observations[key].shape, g, device=self.device)) for key in self.policy.gated_keys
         }
 
     def _sample_action(self, learning_starts: int, action_noise: Any = None, n_envs: int = 1) -> tuple[np.ndarray, np.ndarray]:

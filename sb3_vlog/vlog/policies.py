@@ -133,7 +133,9 @@ class VLOGPolicy(OracleQPolicy):
         optimizer_kwargs: dict[str, Any] | None = None,
     ) -> None:
         if posterior_input not in ("oracle", "executor"):
-            raise ValueError(f"posterior_input must be 'oracle' (VLOG) or 'executor' (VLOG-no-oracle), got {posterior_input!r}.")
+            raise ValueError(
+                f"posterior_input must be 'oracle' (VLOG) or 'executor' (VLOG-no-oracle), got {posterior_input!r}."
+            )
         if deterministic_latent not in ("mean", "sample"):
             raise ValueError(f"deterministic_latent must be 'mean' or 'sample', got {deterministic_latent!r}.")
         self.latent_dim = hidden_size // 2 if latent_dim is None else latent_dim

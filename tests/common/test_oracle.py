@@ -6,7 +6,7 @@ import pytest
 from gymnasium import spaces
 from stable_baselines3.common.env_checker import check_env
 
-from sb3_vlog import OracleObservationWrapper, VLOGDQN
+from sb3_vlog import VLOGDQN, OracleObservationWrapper
 from sb3_vlog.common.oracle import ObservationSplit, normalize_oracle_keys
 from sb3_vlog.envs.toy import OracleHintBandit
 
@@ -27,7 +27,11 @@ def test_split_keeps_space_order() -> None:
     "space, keys, match",
     [
         (BOX, ("oracle",), r"needs a gymnasium.spaces.Dict.*OracleObservationWrapper"),
-        (spaces.Dict({"obs": BOX}), ("oracle",), r"oracle key\(s\) \['oracle'\] not in the observation space, which has keys \['obs'\]"),
+        (
+            spaces.Dict({"obs": BOX}),
+            ("oracle",),
+            r"oracle key\(s\) \['oracle'\] not in the observation space, which has keys \['obs'\]",
+        ),
         (spaces.Dict({"oracle": BOX}), ("oracle",), r"at least one executor key"),
         (spaces.Dict({"obs": BOX, "oracle": spaces.Dict({"x": BOX})}), ("oracle",), r"nested Dict"),
     ],

@@ -8,7 +8,7 @@ import pytest
 import torch as th
 from stable_baselines3.common.callbacks import BaseCallback
 
-from sb3_vlog import OPDDQN, BaselineDQN, OracleDQN, SuphxDQN, VLOGDQN
+from sb3_vlog import OPDDQN, VLOGDQN, BaselineDQN, OracleDQN, SuphxDQN
 from sb3_vlog.common.buffers import OracleReplayBufferSamples
 from sb3_vlog.envs.toy import MaskedHintEnv, OracleHintBandit
 from sb3_vlog.suphx import oracle_keep_probability
@@ -41,7 +41,9 @@ def batch(model, n: int = 32, with_oracle: bool = True) -> OracleReplayBufferSam
     "make",
     [
         lambda: BaselineDQN("MultiInputPolicy", toy(), **SMALL),
-        lambda: VLOGDQN("MultiInputPolicy", toy(), **{**SMALL, "policy_kwargs": dict(hidden_size=16, posterior_input="executor")}),
+        lambda: VLOGDQN(
+            "MultiInputPolicy", toy(), **{**SMALL, "policy_kwargs": dict(hidden_size=16, posterior_input="executor")}
+        ),
     ],
     ids=["baseline", "vlog-no-oracle"],
 )
@@ -54,7 +56,9 @@ def test_never_reads_the_oracle_keys(make) -> None:
     th.manual_seed(0)
     a = model.value_terms(full).q_values
     th.manual_seed(0)
-    b = model.value_terms(full._replace(observations={**full.observations, "oracle": full.observations["oracle"] * 100})).q_values
+    b = model.value_terms(
+        full._replace(observations={**full.observations, "oracle": full.observations["oracle"] * 100})
+    ).q_values
     th.testing.assert_close(a, b)
 
 

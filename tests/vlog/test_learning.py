@@ -38,5 +38,7 @@ def test_vlog_beats_the_no_oracle_ablation_on_the_hint_bandit() -> None:
     vlog = success_rate(train("oracle", seed=0))
     no_oracle = success_rate(train("executor", seed=0))
     assert vlog >= THRESHOLD, f"VLOG success {vlog:.3f} < {THRESHOLD} after {BUDGET} steps"
-    assert no_oracle < THRESHOLD, f"no-oracle ablation reached {no_oracle:.3f} >= {THRESHOLD}: the task no longer needs the oracle"
+    assert no_oracle < THRESHOLD, (
+        f"no-oracle ablation reached {no_oracle:.3f} >= {THRESHOLD}: the task no longer needs the oracle"
+    )
     assert vlog - no_oracle > 0.2

@@ -42,7 +42,10 @@ def test_round_trip(tmp_path: Path) -> None:
     for a, b in zip(model.q_net_target.parameters(), loaded.q_net_target.parameters(), strict=True):
         th.testing.assert_close(a, b)
     # optimizers restored, beta's included
-    for original, restored in ((model.policy.optimizer, loaded.policy.optimizer), (model.beta_coef.optimizer, loaded.beta_coef.optimizer)):
+    for original, restored in (
+        (model.policy.optimizer, loaded.policy.optimizer),
+        (model.beta_coef.optimizer, loaded.beta_coef.optimizer),
+    ):
         assert original is not None and restored is not None
         s1, s2 = original.state_dict()["state"], restored.state_dict()["state"]
         assert s1.keys() == s2.keys() and len(s1) > 0

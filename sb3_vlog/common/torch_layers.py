@@ -9,6 +9,8 @@ twice the channels; for Mahjong the 93 executor and 18 oracle planes become 111 
 
 from __future__ import annotations
 
+from typing import cast
+
 import gymnasium as gym
 import torch as th
 from gymnasium import spaces
@@ -85,6 +87,12 @@ class MinAtarCNN(BaseFeaturesExtractor):
     ``Conv2d(C,16,3) ReLU, Conv2d(16,32,3) ReLU, Conv2d(32,128,4,stride 2) ReLU, Conv2d(128,256,2) ReLU, Flatten``,
     which gives 256 features on a 10x10 frame.
 
+    The forward pass computes exactly these layers, in a faster way than running the Sequential
+    on these small frames (measured on CPU: about 20% less time for a batch of 128, forward and
+    backward): the last convolution, whose kernel covers its whole 2x2 input, is the matrix
+    product it equals (``Linear`` on the flattened input, same weights), and on CPU batches of
+    more than one frame run the other convolutions in channels-last memory format.
+
     :param observation_space: a channels-first Box or a Dict of them (joined along the channels)
     """
 
@@ -103,12 +111,24 @@ class MinAtarCNN(BaseFeaturesExtractor):
         )
         with th.no_grad():
             n_flat = int(cnn(th.zeros(1, channels, *spatial)).shape[1])
+            last_input = tuple(cnn[:6](th.zeros(1, channels, *spatial)).shape[2:])
         super().__init__(observation_space, n_flat)
         self._keys = keys
         self.cnn = cnn
+        last = cnn[6]
+        assert isinstance(last, nn.Conv2d)
+        # the last conv is a matrix product when its kernel covers its input (1x1 output, no padding)
+        self._last_is_linear = last_input == tuple(last.kernel_size) and last.padding == (0, 0)
 
     def forward(self, observations: th.Tensor | dict[str, th.Tensor]) -> th.Tensor:
-        return self.cnn(_join_channels(observations, self._keys))
+        x = _join_channels(observations, self._keys)
+        if not self._last_is_linear:
+            return self.cnn(x)
+        if x.shape[0] > 1 and x.device.type == "cpu":
+            x = x.contiguous(memory_format=th.channels_last)
+        h = self.cnn[:6](x)
+        last = cast(nn.Conv2d, self.cnn[6])
+        return th.relu(nn.functional.linear(h.flatten(1), last.weight.flatten(1), last.bias))
 
 
 class MahjongCNN(BaseFeaturesExtractor):

@@ -6,7 +6,7 @@ import torch as th
 from gymnasium import spaces
 from stable_baselines3.common.policies import BasePolicy
 
-from sb3_vlog import VLOGDQN, BaselineDQN
+from sb3_vlog import VLOGDQN, BaselineDQN, MinAtarCNN
 from sb3_vlog.envs.toy import OracleHintBandit
 
 
@@ -73,3 +73,27 @@ def test_adam_is_fused_unless_the_kwargs_choose() -> None:
     group = model.policy.optimizer.param_groups[0]
     assert group["foreach"] and not group["fused"]
     assert model.policy.optimizer_kwargs == dict(foreach=True)  # what is saved is what the user gave
+
+
+@pytest.mark.parametrize("batch", [1, 32])
+def test_minatar_cnn_equals_its_layers(batch: int) -> None:
+    space = spaces.Dict({"a": spaces.Box(0, 2, (4, 10, 10), np.uint8), "b": spaces.Box(0, 1, (4, 10, 10), bool)})
+    cnn = MinAtarCNN(space)
+    assert cnn._last_is_linear
+    obs = {"a": th.randint(0, 3, (batch, 4, 10, 10)).float(), "b": th.randint(0, 2, (batch, 4, 10, 10)).float()}
+    fast = cnn(obs)
+    fast.pow(2).sum().backward()
+    fast_grads = [p.grad.clone() for p in cnn.parameters()]
+    cnn.zero_grad()
+    ref = cnn.cnn(th.cat([obs["a"], obs["b"]], dim=1))  # the plain Sequential of the paper's layers
+    ref.pow(2).sum().backward()
+    th.testing.assert_close(fast, ref, rtol=1e-5, atol=1e-6)
+    for p, g in zip(cnn.parameters(), fast_grads, strict=True):
+        th.testing.assert_close(g, p.grad, rtol=1e-4, atol=1e-5)
+
+
+def test_minatar_cnn_other_frame_sizes_use_the_layers() -> None:
+    cnn = MinAtarCNN(spaces.Box(0, 1, (3, 12, 12), np.float32))
+    assert not cnn._last_is_linear and cnn.features_dim == 256 * 2 * 2
+    x = th.rand(5, 3, 12, 12)
+    th.testing.assert_close(cnn(x), cnn.cnn(x))

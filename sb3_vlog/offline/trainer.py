@@ -21,13 +21,14 @@ from __future__ import annotations
 
 import json
 import os
+import sys
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any, cast
 
 import torch as th
-from stable_baselines3.common.logger import Logger, configure
+from stable_baselines3.common.logger import HumanOutputFormat, Logger, configure
 from stable_baselines3.common.utils import polyak_update
 from tqdm import tqdm
 
@@ -123,11 +124,11 @@ class OfflineTrainer:
         self.n_steps = 0
         """Gradient steps done by this trainer."""
         self.evaluations: list[tuple[int, float]] = []
-        formats = (["stdout"] if verbose else []) + (["tensorboard", "csv"] if self.out_dir is not None else [])
-        folder = None
         if self.out_dir is not None:
-            folder = str(self._next_tb_dir(tb_log_name))
-        self.logger: Logger = configure(folder, formats)
+            formats = (["stdout"] if verbose else []) + ["tensorboard", "csv"]
+            self.logger: Logger = configure(str(self._next_tb_dir(tb_log_name)), formats)
+        else:  # nothing written (SB3's configure would make a temporary folder)
+            self.logger = Logger(folder=None, output_formats=[HumanOutputFormat(sys.stdout)] if verbose else [])
         model.set_logger(self.logger)
 
     def _next_tb_dir(self, name: str) -> Path:

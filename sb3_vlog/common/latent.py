@@ -111,19 +111,23 @@ class AdaptiveBeta(nn.Module):
         """beta as a tensor without gradient (a constant inside the main loss)."""
         return self.log_beta.detach().exp()
 
+    def gap(self, kl: th.Tensor) -> th.Tensor:
+        """The bracket ``log10(max(KL, 1e-9)) - log10(KL_target)``, without gradient."""
+        assert self.target_kl is not None
+        return th.log10(kl.detach().clamp_min(1e-9)) - math.log10(self.target_kl)
+
     def loss(self, kl: th.Tensor) -> th.Tensor:
         """``J_beta`` for a batch-mean KL; the bracket is held constant (no gradient into the networks)."""
-        assert self.target_kl is not None
-        gap = th.log10(kl.detach().clamp_min(1e-9)) - math.log10(self.target_kl)
-        return -self.log_beta * gap
+        return -self.log_beta * self.gap(kl)
 
     def update(self, kl: th.Tensor) -> None:
-        """One step of beta's optimizer towards the KL target (no-op when beta is fixed)."""
+        """
+        One step of beta's optimizer towards the KL target (no-op when beta is fixed), on the
+        gradient of :meth:`loss`, ``dJ_beta / dlog_beta = -gap``, written directly (no autograd pass).
+        """
         if self.optimizer is None:
             return
-        loss = self.loss(kl.to(self.log_beta.device))
-        self.optimizer.zero_grad(set_to_none=True)
-        loss.backward()
+        self.log_beta.grad = -self.gap(kl.to(self.log_beta.device)).reshape(self.log_beta.shape)
         self.optimizer.step()
 
     def set_learning_rate(self, learning_rate: float) -> None:

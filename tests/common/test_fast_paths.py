@@ -7,6 +7,7 @@ from gymnasium import spaces
 from stable_baselines3.common.policies import BasePolicy
 
 from sb3_vlog import VLOGDQN, BaselineDQN, MinAtarCNN
+from sb3_vlog.common.latent import AdaptiveBeta
 from sb3_vlog.envs.toy import OracleHintBandit
 
 
@@ -97,3 +98,17 @@ def test_minatar_cnn_other_frame_sizes_use_the_layers() -> None:
     assert not cnn._last_is_linear and cnn.features_dim == 256 * 2 * 2
     x = th.rand(5, 3, 12, 12)
     th.testing.assert_close(cnn(x), cnn.cnn(x))
+
+
+@pytest.mark.parametrize("kl", [500.0, 5.0, 0.0])
+def test_beta_update_is_the_autograd_step_on_its_loss(kl: float) -> None:
+    fast, ref = AdaptiveBeta(1e-3, 50.0, learning_rate=1e-2), AdaptiveBeta(1e-3, 50.0, learning_rate=1e-2)
+    assert fast.optimizer is not None and ref.optimizer is not None
+    for _ in range(3):
+        fast.update(th.tensor(kl))
+        ref.optimizer.zero_grad()
+        ref.loss(th.tensor(kl)).backward()
+        ref.optimizer.step()
+        assert fast.log_beta.item() == pytest.approx(ref.log_beta.item(), abs=1e-7)
+        assert fast.log_beta.grad is not None and ref.log_beta.grad is not None
+        assert fast.log_beta.grad.item() == pytest.approx(ref.log_beta.grad.item(), abs=1e-7)

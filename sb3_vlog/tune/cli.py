@@ -1,0 +1,421 @@
+"""``sb3-vlog study ...``: beta-sensitivity studies, hyperparameter searches, their plots and summaries.
+
+Examples::
+
+    # the paper's Fig. 6 on your task: 7 fixed betas + the adaptive rule (KL target 50), 3 seeds each
+    sb3-vlog study beta --env sb3_vlog/Maze-v0 --steps 200000 --seeds 3 --study-name maze-beta
+    # more workers (other shells or machines) on the same study: only the storage and the name
+    sb3-vlog study beta --storage postgresql://user:pass@db-host:5432/studies --study-name maze-beta
+    sb3-vlog study plot --study-name maze-beta --out maze_beta.png
+    sb3-vlog study search --env sb3_vlog/Maze-v0 --algo vlog --steps 100000 --n-trials 50 --study-name maze-tpe
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import warnings
+from typing import Any
+
+import optuna
+from optuna.trial import FrozenTrial, TrialState
+
+from sb3_vlog.tune.storage import (
+    DEFAULT_GRACE_PERIOD,
+    DEFAULT_HEARTBEAT_INTERVAL,
+    DEFAULT_STORAGE,
+    make_storage,
+    normalize_storage_url,
+    redact,
+)
+from sb3_vlog.tune.study import (
+    DEFAULT_BETAS,
+    DEFAULT_TARGET_KLS,
+    FAIL_REASON_ATTR,
+    PLAN_KEY_ATTR,
+    PRUNE_REASON_ATTR,
+    BetaStudyConfig,
+    RunSpec,
+    SearchConfig,
+    WorkerReport,
+    grace_note,
+    open_study,
+    parse_floats,
+    plan_status,
+    requeue_failed,
+    run_planned_trials,
+    run_sampled_trials,
+    stored_config,
+)
+
+
+def _add_storage_args(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--storage",
+        default=DEFAULT_STORAGE,
+        help="Optuna storage: sqlite:///FILE.db, postgresql://USER:PASS@HOST:PORT/DB or journal:///FILE.log "
+        f"(default {DEFAULT_STORAGE})",
+    )
+    parser.add_argument("--study-name", required=True, help="the study's name in the storage")
+
+
+def _add_worker_args(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--heartbeat-interval",
+        type=int,
+        default=DEFAULT_HEARTBEAT_INTERVAL,
+        help="seconds between heartbeats of a running trial; 0 disables dead-worker detection "
+        f"(default {DEFAULT_HEARTBEAT_INTERVAL})",
+    )
+    parser.add_argument(
+        "--grace-period",
+        type=int,
+        default=DEFAULT_GRACE_PERIOD,
+        help=f"seconds without heartbeat before a RUNNING trial is failed and queued again (default {DEFAULT_GRACE_PERIOD})",
+    )
+    parser.add_argument("--device", default="auto", help="torch device of this worker (default auto)")
+    parser.add_argument("--progress-bar", action="store_true", help="SB3's progress bar for each training run")
+    parser.add_argument(
+        "--torch-threads",
+        type=int,
+        default=1,
+        help="torch CPU threads of this worker (default 1: start one worker per core rather than threads that contend)",
+    )
+
+
+def _add_run_args(parser: argparse.ArgumentParser, default_seeds: int | None) -> None:
+    parser.add_argument("--env", dest="env_id", help="Gymnasium env id (needed to create the study)")
+    parser.add_argument("--steps", type=int, help="env steps per seed (needed to create the study)")
+    parser.add_argument(
+        "--seeds", type=int, default=default_seeds, help=f"seeds per trial: 0..S-1 from --first-seed (default {default_seeds})"
+    )
+    parser.add_argument("--first-seed", type=int, default=0, help="the first seed (default 0)")
+    parser.add_argument(
+        "--hp",
+        nargs="*",
+        default=[],
+        metavar="KEY=VALUE",
+        help="method arguments, e.g. learning_starts=1000 policy_kwargs.hidden_size=64",
+    )
+    parser.add_argument("--env-kwargs", nargs="*", default=[], metavar="KEY=VALUE", help="keyword arguments of gymnasium.make")
+    parser.add_argument(
+        "--env-module", nargs="*", default=[], metavar="MODULE", help="modules to import first (they register env ids)"
+    )
+    parser.add_argument(
+        "--metric",
+        choices=("final", "auc"),
+        default="final",
+        help="objective: last evaluation or mean over training (default final)",
+    )
+    parser.add_argument("--eval-freq", type=int, default=None, help="env steps between evaluations (default: the runner's)")
+    parser.add_argument("--n-eval-episodes", type=int, default=10, help="greedy episodes per evaluation (default 10)")
+
+
+def register(subparsers: Any) -> None:
+    """Add the ``study`` command group to ``sb3-vlog``."""
+    study = subparsers.add_parser("study", help="Optuna studies: beta sensitivity (Fig. 6), hyperparameter search")
+    commands = study.add_subparsers(dest="study_command", metavar="STUDY_COMMAND")
+    commands.required = True
+
+    beta = commands.add_parser(
+        "beta",
+        help="fixed-beta grid + adaptive-beta runs (the paper's Fig. 6); start it on many workers at once",
+        description="Create or join a beta study and run its queued trials. To join, --storage and --study-name suffice.",
+    )
+    _add_run_args(beta, default_seeds=3)
+    beta.add_argument("--algo", default="vlog", help="a VLOG method (default vlog)")
+    beta.add_argument(
+        "--betas", nargs="+", default=None, help=f"fixed betas (default {' '.join(f'{b:g}' for b in DEFAULT_BETAS)})"
+    )
+    beta.add_argument(
+        "--target-kls",
+        nargs="*",
+        default=None,
+        help=f"KL targets of the adaptive runs (default {' '.join(f'{k:g}' for k in DEFAULT_TARGET_KLS)}; "
+        "the option alone: no adaptive runs)",
+    )
+    _add_storage_args(beta)
+    _add_worker_args(beta)
+    beta.add_argument(
+        "--n-trials", type=int, default=None, help="at most this many trials for this worker (default: until done)"
+    )
+    beta.add_argument(
+        "--no-wait", action="store_true", help="stop when nothing is queued, even while other workers run trials"
+    )
+    beta.add_argument("--retry-failed", action="store_true", help="queue again the grid points whose trials all failed")
+    beta.add_argument("--plot", metavar="PNG", default=None, help="draw the study to this PNG at the end")
+    beta.set_defaults(func=_friendly(_beta))
+
+    search = commands.add_parser(
+        "search",
+        help="hyperparameter search (TPE + median pruner) for any method",
+        description="Create or join a search study and run trials until the study holds --n-trials.",
+    )
+    _add_run_args(search, default_seeds=1)
+    search.add_argument("--algo", default="vlog", help="method name (default vlog)")
+    search.add_argument("--teacher", default=None, help="a trained OracleDQN .zip (the opd method)")
+    search.add_argument(
+        "--n-trials", type=int, default=None, help="trials of the whole study, all workers together (default 20)"
+    )
+    search.add_argument("--max-trials", type=int, default=None, help="at most this many trials for this worker")
+    search.add_argument("--sampler", choices=("tpe", "random"), default="tpe", help="default tpe")
+    search.add_argument("--sampler-seed", type=int, default=None, help="seed of this worker's sampler")
+    search.add_argument("--pruner", choices=("median", "none"), default="median", help="default median")
+    search.add_argument(
+        "--n-startup-trials", type=int, default=5, help="trials before TPE models and the pruner prunes (default 5)"
+    )
+    search.add_argument(
+        "--n-warmup-steps", type=int, default=None, help="steps before a trial can be pruned (default steps/3)"
+    )
+    _add_storage_args(search)
+    _add_worker_args(search)
+    search.set_defaults(func=_friendly(_search))
+
+    plot = commands.add_parser("plot", help="draw a beta study to PNG (return vs fixed beta, adaptive runs as bands)")
+    _add_storage_args(plot)
+    plot.add_argument("--out", default=None, help="the PNG (default STUDY_NAME.png)")
+    plot.add_argument("--title", default=None, help="the figure title")
+    plot.set_defaults(func=_friendly(_plot))
+
+    show = commands.add_parser("show", help="print a study's trials")
+    _add_storage_args(show)
+    show.add_argument("--top", type=int, default=10, help="best trials to list for a search (default 10)")
+    show.set_defaults(func=_friendly(_show))
+
+
+def _load(study_name: str, storage: Any) -> optuna.Study:
+    try:
+        return optuna.load_study(study_name=study_name, storage=storage)
+    except KeyError:
+        raise ValueError(
+            f"study {study_name!r} does not exist in this storage; give --env and --steps to create it."
+        ) from None
+
+
+def _friendly(func: Any) -> Any:
+    """Bad input -> one line naming what is wrong (exit status 2) instead of a traceback."""
+
+    def run(args: argparse.Namespace) -> int:
+        try:
+            return int(func(args) or 0)
+        except (ValueError, ImportError) as err:
+            print(f"sb3-vlog study {args.study_command}: error: {err}", file=sys.stderr)
+            return 2
+
+    run.__name__ = func.__name__
+    return run
+
+
+def _storage(args: argparse.Namespace) -> Any:
+    return make_storage(args.storage, getattr(args, "heartbeat_interval", None), getattr(args, "grace_period", None))
+
+
+def _quiet_optuna() -> None:
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    warnings.filterwarnings("ignore", category=optuna.exceptions.ExperimentalWarning)
+    warnings.filterwarnings("ignore", category=FutureWarning, module="optuna")
+
+
+def _seeds(args: argparse.Namespace) -> list[int]:
+    if args.seeds is None or args.seeds < 1:
+        raise ValueError(f"--seeds must be >= 1, got {args.seeds}.")
+    return list(range(args.first_seed, args.first_seed + args.seeds))
+
+
+def _creating(args: argparse.Namespace) -> bool:
+    if args.env_id is None and args.steps is None:
+        return False
+    if args.env_id is None or args.steps is None:
+        raise ValueError("creating a study needs both --env and --steps (to join one, give neither).")
+    return True
+
+
+def _trial_line(trial: FrozenTrial) -> str:
+    attrs = trial.user_attrs
+    name = attrs.get(PLAN_KEY_ATTR) or ", ".join(
+        f"{k}={v:.3g}" if isinstance(v, float) else f"{k}={v}" for k, v in trial.params.items()
+    )
+    if trial.state == TrialState.COMPLETE:
+        extra = ""
+        if attrs.get("final_beta") is not None:
+            extra = f", final beta {attrs['final_beta']:.3g}, KL {attrs.get('final_kl') or float('nan'):.3g}"
+        return (
+            f"trial {trial.number} [{name}] COMPLETE: final {attrs.get('final_return', float('nan')):.4g}, "
+            f"AUC {attrs.get('auc_return', float('nan')):.4g}{extra} ({attrs.get('wall_time_s', 0):.0f} s)"
+        )
+    reason = attrs.get(FAIL_REASON_ATTR) or attrs.get(PRUNE_REASON_ATTR) or ""
+    return f"trial {trial.number} [{name}] {trial.state.name}: {reason}"
+
+
+def _print_report(report: WorkerReport) -> None:
+    states = ", ".join(f"{n} {s}" for s, n in sorted(report.states.items())) or "no trial"
+    print(f"this worker ran {states}; {report.note}.")
+    if report.requeued:
+        print(f"queued again the trials of dead workers: {report.requeued}")
+
+
+def _set_threads(args: argparse.Namespace) -> None:
+    if args.torch_threads < 1:
+        raise ValueError(f"--torch-threads must be >= 1, got {args.torch_threads}.")
+    import torch as th
+
+    th.set_num_threads(args.torch_threads)
+
+
+def _beta(args: argparse.Namespace) -> int:
+    from tqdm.auto import tqdm
+
+    from sb3_vlog.tune.objective import BetaObjective
+    from sb3_vlog.tune.plotting import beta_study_points, format_points, plot_beta_study
+
+    _quiet_optuna()
+    _set_threads(args)
+    config = None
+    if _creating(args):
+        config = BetaStudyConfig(
+            env_id=args.env_id,
+            algo=args.algo,
+            steps=args.steps,
+            seeds=_seeds(args),
+            hyperparams=list(args.hp),
+            env_kwargs=list(args.env_kwargs),
+            metric=args.metric,
+            eval_freq=args.eval_freq,
+            n_eval_episodes=args.n_eval_episodes,
+            env_modules=list(args.env_module),
+            betas=parse_floats(args.betas, "--betas") if args.betas is not None else list(DEFAULT_BETAS),
+            target_kls=parse_floats(args.target_kls, "--target-kls")
+            if args.target_kls is not None
+            else list(DEFAULT_TARGET_KLS),
+        )
+    storage = _storage(args)
+    study, stored, created = open_study(storage, args.study_name, config, "beta")
+    assert isinstance(stored, BetaStudyConfig)
+    plan = stored.plan()
+    where = redact(normalize_storage_url(args.storage))
+    print(
+        f"{'created' if created else 'joined'} beta study {args.study_name!r} in {where}: {len(plan)} grid points x "
+        f"{len(stored.seeds)} seeds of {stored.steps:,} steps on {stored.env_id} ({grace_note(storage)})"
+    )
+    if args.retry_failed:
+        again = requeue_failed(study, stored)
+        print(f"queued again {len(again)} failed grid point(s): {again}")
+    keys = {s["key"] for s in plan}
+
+    def finished() -> int:
+        return sum(state in ("COMPLETE", "FAIL", "PRUNED") for key, state in plan_status(study, stored).items() if key in keys)
+
+    with tqdm(total=len(plan), initial=finished(), desc=args.study_name, unit="trial", dynamic_ncols=True) as bar:
+
+        def on_trial(trial: FrozenTrial) -> None:
+            bar.write(_trial_line(trial))
+            bar.n = finished()
+            bar.refresh()
+
+        objective = BetaObjective(stored, device=args.device, progress_bar=args.progress_bar)
+        report = run_planned_trials(study, objective, n_trials=args.n_trials, wait=not args.no_wait, on_trial=on_trial)
+    _print_report(report)
+    print(format_points(beta_study_points(study)))
+    if args.plot:
+        try:
+            print(f"wrote {plot_beta_study(study, args.plot)}")
+        except ValueError as err:
+            print(f"no plot: {err}", file=sys.stderr)
+    return 0
+
+
+def _search(args: argparse.Namespace) -> int:
+    from tqdm.auto import tqdm
+
+    from sb3_vlog.tune.objective import SearchObjective
+    from sb3_vlog.tune.study import count_finished
+
+    _quiet_optuna()
+    _set_threads(args)
+    config = None
+    if _creating(args):
+        config = SearchConfig(
+            env_id=args.env_id,
+            algo=args.algo,
+            steps=args.steps,
+            seeds=_seeds(args),
+            hyperparams=list(args.hp),
+            env_kwargs=list(args.env_kwargs),
+            metric=args.metric,
+            eval_freq=args.eval_freq,
+            n_eval_episodes=args.n_eval_episodes,
+            teacher=args.teacher,
+            env_modules=list(args.env_module),
+            n_trials=args.n_trials if args.n_trials is not None else 20,
+            sampler=args.sampler,
+            pruner=args.pruner,
+            n_startup_trials=args.n_startup_trials,
+            n_warmup_steps=args.n_warmup_steps,
+        )
+        config.validate()
+    storage = _storage(args)
+    # the sampler and pruner of this worker follow the study's stored config
+    probe: RunSpec | None = config
+    if probe is None:
+        probe = stored_config(_load(args.study_name, storage))
+    if not isinstance(probe, SearchConfig):
+        raise ValueError(f"study {args.study_name!r} is not a search study made by `sb3-vlog study search`.")
+    study, stored, created = open_study(
+        storage, args.study_name, config, "search", sampler=probe.make_sampler(args.sampler_seed), pruner=probe.make_pruner()
+    )
+    assert isinstance(stored, SearchConfig)
+    objective = SearchObjective(stored, device=args.device, progress_bar=args.progress_bar)
+    where = redact(normalize_storage_url(args.storage))
+    print(
+        f"{'created' if created else 'joined'} search study {args.study_name!r} in {where}: "
+        f"{stored.algo} on {stored.env_id}, {stored.n_trials} trials of {len(stored.seeds)} seed(s) x {stored.steps:,} steps "
+        f"({grace_note(storage)})"
+    )
+    if objective.note:
+        print(objective.note)
+    with tqdm(
+        total=stored.n_trials, initial=count_finished(study), desc=args.study_name, unit="trial", dynamic_ncols=True
+    ) as bar:
+
+        def on_trial(trial: FrozenTrial) -> None:
+            bar.write(_trial_line(trial))
+            bar.n = min(count_finished(study), stored.n_trials)
+            bar.refresh()
+
+        report = run_sampled_trials(study, objective, stored.n_trials, max_trials=args.max_trials, on_trial=on_trial)
+    _print_report(report)
+    _print_search(study, top=5)
+    return 0
+
+
+def _print_search(study: optuna.Study, top: int) -> None:
+    complete = [t for t in study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,))]
+    counts = {s.name: len(study.get_trials(deepcopy=False, states=(s,))) for s in TrialState}
+    print("trials: " + ", ".join(f"{n} {s}" for s, n in counts.items() if n))
+    for trial in sorted(complete, key=lambda t: t.value if t.value is not None else float("-inf"), reverse=True)[:top]:
+        params = ", ".join(f"{k}={v:.3g}" if isinstance(v, float) else f"{k}={v}" for k, v in trial.params.items())
+        print(f"  trial {trial.number}: {trial.value:.4g}  {params}")
+
+
+def _plot(args: argparse.Namespace) -> int:
+    from sb3_vlog.tune.plotting import beta_study_points, format_points, plot_beta_study
+
+    _quiet_optuna()
+    study = _load(args.study_name, make_storage(args.storage, None, None))
+    print(format_points(beta_study_points(study)))
+    out = plot_beta_study(study, args.out or f"{args.study_name}.png", title=args.title)
+    print(f"wrote {out}")
+    return 0
+
+
+def _show(args: argparse.Namespace) -> int:
+    from sb3_vlog.tune.plotting import beta_study_points, format_points
+
+    _quiet_optuna()
+    study = _load(args.study_name, make_storage(args.storage, None, None))
+    config = stored_config(study)
+    if isinstance(config, BetaStudyConfig):
+        print(format_points(beta_study_points(study)))
+    else:
+        _print_search(study, top=args.top)
+    return 0

@@ -13,7 +13,7 @@ from stable_baselines3.common.env_util import make_vec_env
 
 from sb3_vlog.cli import main
 from sb3_vlog.envs import HINT_BANDIT_ID, MASKED_HINT_ID, MAZE_ID
-from sb3_vlog.envs.toy import OracleHintBandit
+from sb3_vlog.envs.toy import MaskedHintEnv, OracleHintBandit
 from sb3_vlog.experiments.algos import get_method, method_names
 from sb3_vlog.experiments.runner import run_experiment
 from sb3_vlog.qrdqn import VLOGQRDQN, quantile_double_dqn_target
@@ -115,3 +115,10 @@ def test_runner_cli_and_plots(tmp_path: Path, capsys: pytest.CaptureFixture[str]
     assert main(["plot", str(tmp_path), "--out", str(tmp_path / "plots"), "--pca"]) == 0
     assert (tmp_path / "plots" / "maze_latent_pca.png").stat().st_size > 0
     assert list((tmp_path / "plots").glob("*OracleHintBandit*.png"))
+
+
+@pytest.mark.skipif(not th.cuda.is_available(), reason="no CUDA device on this machine")
+def test_runs_on_cuda_with_masks() -> None:
+    model = small_model(env=MaskedHintEnv(), device="cuda", train_freq=1)
+    model.learn(150)
+    assert next(model.q_net.parameters()).is_cuda and np.isfinite(model.last_train_stats["q_loss"])

@@ -25,7 +25,7 @@ from __future__ import annotations
 import argparse
 import time
 from collections.abc import Callable
-from typing import Any
+from typing import Any, NamedTuple
 
 import gymnasium as gym
 import numpy as np
@@ -40,8 +40,21 @@ from sb3_vlog import VLOGDQN, BaselineDQN, MinAtarCNN
 
 ENV_ID = "sb3_vlog/NoisyMinAtar-Breakout-v0"
 EXECUTOR_KEY = "observation"
-ALGOS = ("dqn", "vlog", "baseline")
-LABELS = {"dqn": "SB3 DQN", "vlog": "VLOGDQN", "baseline": "BaselineDQN"}
+ALGOS = ("dqn", "vlog", "baseline", "dqn-plain")
+DEFAULT_ALGOS = ("dqn", "vlog", "baseline")
+LABELS = {"dqn": "SB3 DQN", "vlog": "VLOGDQN", "baseline": "BaselineDQN", "dqn-plain": "SB3 DQN (plain CNN)"}
+
+
+class PlainMinAtarCNN(MinAtarCNN):
+    """
+    The paper's MinAtar CNN run as the plain ``nn.Sequential`` of its layers (as a user of SB3
+    would write it, and as ``vlog-facts`` section 9 measured SB3's DQN), without the faster
+    forward pass of :class:`~sb3_vlog.MinAtarCNN`: same layers, same weights, same outputs.
+    """
+
+    def __init__(self, observation_space: gym.Space) -> None:
+        super().__init__(observation_space)
+        self._last_is_linear = False
 
 
 class ExecutorOnly(gym.ObservationWrapper):
@@ -57,9 +70,17 @@ class ExecutorOnly(gym.ObservationWrapper):
         return observation[self.key]
 
 
+class Throughput(NamedTuple):
+    """Env steps per second of wall-clock time, and per second of this process's CPU time."""
+
+    wall: float
+    cpu: float
+
+
 class TimedSteps(BaseCallback):
     """
-    Starts the clock once ``warmup`` env steps are done and stops it at the end; shows progress.
+    Starts the clocks (wall and process CPU time) once ``warmup`` env steps are done and stops
+    them at the end; shows progress.
 
     :param warmup: env steps before the clock starts
     :param total: all env steps of the run (for the progress bar)
@@ -71,15 +92,15 @@ class TimedSteps(BaseCallback):
         super().__init__()
         self.warmup = warmup
         self.cuda = cuda
-        self.start: float | None = None
-        self.stop: float | None = None
+        self.start: tuple[float, float] | None = None
+        self.stop: tuple[float, float] | None = None
         self._bar = tqdm(total=total, desc=label, unit="step", mininterval=1.0, leave=False)
         self._shown = 0
 
-    def _clock(self) -> float:
+    def _clock(self) -> tuple[float, float]:
         if self.cuda:
             th.cuda.synchronize()
-        return time.perf_counter()
+        return time.perf_counter(), time.process_time()
 
     def _on_step(self) -> bool:
         if self.num_timesteps == self.warmup:
@@ -93,10 +114,10 @@ class TimedSteps(BaseCallback):
         self.stop = self._clock()
         self._bar.close()
 
-    @property
-    def seconds(self) -> float:
+    def throughput(self, steps: int) -> Throughput:
+        """``steps`` divided by the elapsed wall and CPU seconds."""
         assert self.start is not None and self.stop is not None, "the run ended before the warm-up was over"
-        return self.stop - self.start
+        return Throughput(steps / (self.stop[0] - self.start[0]), steps / (self.stop[1] - self.start[1]))
 
 
 def common_settings(args: argparse.Namespace) -> dict[str, Any]:
@@ -122,9 +143,10 @@ def common_settings(args: argparse.Namespace) -> dict[str, Any]:
 def make_model(algo: str, args: argparse.Namespace) -> BaseAlgorithm:
     """One freshly built algorithm on a fresh env."""
     settings = common_settings(args)
-    if algo == "dqn":
+    if algo in ("dqn", "dqn-plain"):
         env = ExecutorOnly(gym.make(ENV_ID))
-        policy_kwargs = dict(features_extractor_class=MinAtarCNN, net_arch=[256, 256])
+        extractor = MinAtarCNN if algo == "dqn" else PlainMinAtarCNN
+        policy_kwargs = dict(features_extractor_class=extractor, net_arch=[256, 256])
         return DQN("CnnPolicy", env, policy_kwargs=policy_kwargs, **settings)
     env = gym.make(ENV_ID)
     policy_kwargs = dict(features_extractor_class=MinAtarCNN, hidden_size=256)
@@ -135,12 +157,12 @@ def make_model(algo: str, args: argparse.Namespace) -> BaseAlgorithm:
     raise ValueError(f"unknown algorithm {algo!r}; choose from {list(ALGOS)}.")
 
 
-def steps_per_second(algo: str, args: argparse.Namespace) -> float:
+def steps_per_second(algo: str, args: argparse.Namespace) -> Throughput:
     """Env steps/s of ``algo`` over ``args.steps`` steps after the warm-up."""
     model = make_model(algo, args)
     timer = TimedSteps(args.warmup, args.warmup + args.steps, LABELS[algo], cuda=model.device.type == "cuda")
     model.learn(args.warmup + args.steps, callback=timer)
-    return args.steps / timer.seconds
+    return timer.throughput(args.steps)
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
@@ -151,7 +173,13 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     parser.add_argument("--device", default="cpu", help="torch device: cpu or cuda")
     parser.add_argument("--threads", type=int, default=1, help="torch.set_num_threads")
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--algos", nargs="+", choices=ALGOS, default=list(ALGOS), help="which to run, in this order")
+    parser.add_argument(
+        "--algos",
+        nargs="+",
+        choices=ALGOS,
+        default=list(DEFAULT_ALGOS),
+        help="which to run, in this order (dqn-plain: SB3's DQN on the CNN's plain nn.Sequential)",
+    )
     args = parser.parse_args(argv)
     if args.steps < 1 or args.warmup < 1:
         parser.error(f"--steps and --warmup must be >= 1, got {args.steps} and {args.warmup}")
@@ -163,14 +191,16 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
 
 
 def main(
-    argv: list[str] | None = None, run: Callable[[str, argparse.Namespace], float] = steps_per_second
-) -> dict[str, float]:
+    argv: list[str] | None = None, run: Callable[[str, argparse.Namespace], Throughput] = steps_per_second
+) -> dict[str, Throughput]:
     """
-    Run the benchmark and print the figures.
+    Run the benchmark and print the figures: env steps/s (wall clock) of each algorithm, with the
+    steps per CPU-second of this process beside them (less sensitive to other load on the machine;
+    GPU time is not in it), and the ratios of the wall-clock figures.
 
     :param argv: command-line arguments (default: ``sys.argv``)
-    :param run: measures one algorithm's env steps/s (tests pass a stub)
-    :return: env steps/s per algorithm
+    :param run: measures one algorithm's throughput (tests pass a stub)
+    :return: the throughput of each algorithm
     """
     args = parse_args(argv)
     th.set_num_threads(args.threads)
@@ -178,12 +208,14 @@ def main(
         f"{ENV_ID}, device={args.device}, torch threads={args.threads}, warm-up {args.warmup:,} steps, "
         f"timed {args.steps:,} steps, batch 128, train_freq 4, buffer {args.buffer_size:,}"
     )
-    results: dict[str, float] = {}
+    results: dict[str, Throughput] = {}
     for algo in args.algos:
         results[algo] = run(algo, args)
-        print(f"{LABELS[algo]:<12} {results[algo]:8.1f} env steps/s")
+        print(f"{LABELS[algo]:<20} {results[algo].wall:8.1f} env steps/s   ({results[algo].cpu:.1f} per CPU-second)")
+    if "vlog" in results and "dqn-plain" in results:
+        print(f"vlog/dqn(plain CNN) speed ratio: {results['vlog'].wall / results['dqn-plain'].wall:.2f}")
     if "vlog" in results and "dqn" in results:
-        print(f"vlog/dqn speed ratio: {results['vlog'] / results['dqn']:.2f}")
+        print(f"vlog/dqn speed ratio: {results['vlog'].wall / results['dqn'].wall:.2f}")
     return results
 
 

@@ -1,0 +1,65 @@
+"""benchmarks/throughput.py: a tiny real run of every algorithm, and the printed figures."""
+
+import importlib.util
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+SCRIPT = Path(__file__).resolve().parents[2] / "benchmarks" / "throughput.py"
+
+
+def load_script():
+    spec = importlib.util.spec_from_file_location("throughput_benchmark", SCRIPT)
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_tiny_run_prints_each_algorithm_and_the_ratio_last() -> None:
+    pytest.importorskip("minatar")
+    args = ["--steps", "24", "--warmup", "128", "--buffer-size", "500", "--algos", "dqn", "vlog", "baseline", "dqn-plain"]
+    out = subprocess.run([sys.executable, str(SCRIPT), *args], capture_output=True, text=True, check=True, timeout=300)
+    lines = out.stdout.strip().splitlines()
+    figures = {}
+    for line in lines[1:5]:
+        match = re.match(r"^(.+?)\s+([0-9.]+) env steps/s\s+\(([0-9.]+) per CPU-second\)$", line)
+        assert match, line
+        figures[match.group(1)] = float(match.group(2))
+    assert list(figures) == ["SB3 DQN", "VLOGDQN", "BaselineDQN", "SB3 DQN (plain CNN)"]
+    assert all(value > 0 for value in figures.values())
+    assert lines[-2].startswith("vlog/dqn(plain CNN) speed ratio: ")
+    ratio = re.fullmatch(r"vlog/dqn speed ratio: ([0-9.]+)", lines[-1])
+    assert ratio and float(ratio.group(1)) == pytest.approx(figures["VLOGDQN"] / figures["SB3 DQN"], abs=0.006)
+
+
+def test_dqn_gets_the_executor_frame_and_the_same_cnn() -> None:
+    pytest.importorskip("minatar")
+    bench = load_script()
+    args = bench.parse_args(["--warmup", "128", "--buffer-size", "500"])
+    dqn, vlog = bench.make_model("dqn", args), bench.make_model("vlog", args)
+    assert dqn.observation_space == vlog.observation_space["observation"]
+    assert type(dqn.q_net.features_extractor) is bench.MinAtarCNN
+    assert type(vlog.q_net.prior_encoder) is bench.MinAtarCNN and type(vlog.q_net.posterior_encoder) is bench.MinAtarCNN
+    for name in (
+        "batch_size",
+        "buffer_size",
+        "learning_starts",
+        "target_update_interval",
+        "gamma",
+        "exploration_initial_eps",
+        "exploration_final_eps",
+    ):
+        assert getattr(dqn, name) == getattr(vlog, name), name
+    assert dqn.train_freq == vlog.train_freq and dqn.gradient_steps == vlog.gradient_steps == 1
+
+
+def test_bad_arguments_are_refused() -> None:
+    bench = load_script()
+    with pytest.raises(SystemExit):
+        bench.parse_args(["--warmup", "64"])
+    with pytest.raises(SystemExit):
+        bench.parse_args(["--steps", "0"])

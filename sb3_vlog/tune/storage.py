@@ -20,12 +20,13 @@ last beat), so ``study.optimize`` fails and re-queues dead workers' trials there
 
 from __future__ import annotations
 
+import contextlib
 import os
 import re
 import socket
 import time
 import warnings
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from typing import Any
 
 import optuna
@@ -63,6 +64,20 @@ JOURNAL_HEARTBEAT_ATTR = "sb3_vlog:heartbeat"
 """System attribute holding the last heartbeat (Unix time) of a trial in a journal storage."""
 
 _SQLITE_SUFFIXES = (".db", ".sqlite", ".sqlite3")
+
+
+@contextlib.contextmanager
+def _quiet() -> Iterator[None]:
+    """Silence Optuna's "experimental" notes on the heartbeat API this module is built on."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+        warnings.simplefilter("ignore", FutureWarning)
+        yield
+
+
+def _retry_callback(max_retry: int | None) -> Any:
+    with _quiet():
+        return _RetryStale(max_retry)
 
 
 def worker_name() -> str:
@@ -171,7 +186,7 @@ class HeartbeatJournalStorage(JournalStorage, BaseHeartbeat):
         super().__init__(log_storage)
         self.heartbeat_interval = heartbeat_interval
         self.grace_period = grace_period if grace_period is not None else DEFAULT_GRACE_PERIOD
-        self.heartbeat_stale_trial_callback = _RetryStale(max_retry) if heartbeat_interval else None
+        self.heartbeat_stale_trial_callback = _retry_callback(max_retry) if heartbeat_interval else None
 
     def record_heartbeat(self, trial_id: int) -> None:
         self.set_trial_system_attr(trial_id, JOURNAL_HEARTBEAT_ATTR, time.time())
@@ -244,9 +259,7 @@ def _rdb_storage(url: str, engine_kwargs: dict[str, Any], kwargs: dict[str, Any]
 
     for attempt in range(attempts):
         try:
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
-                warnings.simplefilter("ignore", FutureWarning)
+            with _quiet():
                 return RDBStorage(url, engine_kwargs=engine_kwargs, **kwargs)
         except (sqlalchemy.exc.IntegrityError, sqlalchemy.exc.OperationalError, sqlalchemy.exc.ProgrammingError):
             if attempt == attempts - 1:
@@ -296,7 +309,7 @@ def make_storage(
         engine_kwargs["pool_pre_ping"] = True
     kwargs: dict[str, Any] = {}
     if heartbeat is not None:
-        kwargs = dict(heartbeat_interval=heartbeat, grace_period=grace, **{_STALE_CALLBACK_KWARG: _RetryStale(max_retry)})
+        kwargs = dict(heartbeat_interval=heartbeat, grace_period=grace, **{_STALE_CALLBACK_KWARG: _retry_callback(max_retry)})
     storage = _rdb_storage(url, engine_kwargs, kwargs)
     if is_sqlite:
         _sqlite_immediate_transactions(storage)
@@ -310,13 +323,16 @@ def heartbeat_enabled(storage: BaseStorage) -> bool:
 
 def grace_period(storage: BaseStorage) -> int | None:
     """Seconds without heartbeat after which a RUNNING trial counts as dead (``None``: never)."""
-    return getattr(storage, "grace_period", None) if heartbeat_enabled(storage) else None
+    if not heartbeat_enabled(storage):
+        return None
+    backend = getattr(storage, "_backend", storage)  # a study wraps an RDBStorage in a cache
+    return getattr(backend, "grace_period", None) or DEFAULT_GRACE_PERIOD
 
 
 def requeue_trial(study: optuna.Study, trial: FrozenTrial, max_retry: int | None = None) -> None:
     """Queue a copy of a finished ``trial`` (same parameters and user attributes; its system
     attribute ``failed_trial`` names the original), as a dead worker's trial is."""
-    _RetryStale(max_retry)(study, trial)
+    _retry_callback(max_retry)(study, trial)
 
 
 WORKER_ATTR = "worker"
@@ -344,7 +360,8 @@ def fail_stale_trials(study: optuna.Study) -> list[int]:
     running = study.get_trials(deepcopy=False, states=(TrialState.RUNNING,))
     if not running:
         return []
-    optuna.storages.fail_stale_trials(study)
+    with _quiet():
+        optuna.storages.fail_stale_trials(study)
     grace = grace_period(storage) or DEFAULT_GRACE_PERIOD
     now = time.monotonic()
     for trial in study.get_trials(deepcopy=False, states=(TrialState.RUNNING,)):

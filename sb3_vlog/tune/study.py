@@ -469,7 +469,8 @@ def run_planned_trials(
     """
     report = WorkerReport()
     storage = study._storage
-    interval = poll_interval if poll_interval is not None else min(float(getattr(storage, "heartbeat_interval", 5) or 5), 5.0)
+    beat = storage.get_heartbeat_interval() if isinstance(storage, BaseHeartbeat) else None
+    interval = poll_interval if poll_interval is not None else min(float(beat or 5), 5.0)
     while n_trials is None or report.ran < n_trials:
         report.requeued += fail_stale_trials(study)
         trial_id = claim_waiting_trial(study)
@@ -512,7 +513,10 @@ def run_sampled_trials(
         if count_finished(study) >= n_trials:
             report.note = f"the study has its {n_trials} trials"
             break
-        frozen = run_trial(study, objective, study.ask())
+        with warnings.catch_warnings():  # Optuna warns that heartbeats are meant for study.optimize: run_trial beats
+            warnings.simplefilter("ignore", UserWarning)
+            trial = study.ask()
+        frozen = run_trial(study, objective, trial)
         report.states[frozen.state.name] += 1
         if on_trial is not None:
             on_trial(frozen)

@@ -136,8 +136,9 @@ def model_class_of(path: str | os.PathLike[str]) -> type[OracleDQNBase]:
     config = data.get(OFFLINE_CONFIG_KEY)
     if isinstance(config, dict) and "algo_class" in config:
         module_name, _, name = str(config["algo_class"]).partition(":")
-        cls = getattr(importlib.import_module(module_name), name)
-        assert issubclass(cls, OracleDQNBase)
+        cls = getattr(importlib.import_module(module_name), name, None)
+        if not (isinstance(cls, type) and issubclass(cls, OracleDQNBase)):
+            raise ValueError(f"{path} was saved by {config['algo_class']!r}, which is not an sb3_vlog algorithm here.")
         return cls
     from sb3_vlog.experiments.algos import METHODS
 

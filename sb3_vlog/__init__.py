@@ -5,6 +5,7 @@ from sb3_vlog.common.oracle import OracleObservationWrapper
 from sb3_vlog.common.torch_layers import MahjongCNN, MinAtarCNN, MLPEncoder
 from sb3_vlog.opd import OPDDQN
 from sb3_vlog.oracle_dqn import OracleDQN
+from sb3_vlog.qrdqn import VLOGQRDQN
 from sb3_vlog.suphx import SuphxDQN
 from sb3_vlog.version import __version__
 from sb3_vlog.vlog import VLOGDQN
@@ -12,6 +13,7 @@ from sb3_vlog.vlog import VLOGDQN
 __all__ = [
     "OPDDQN",
     "VLOGDQN",
+    "VLOGQRDQN",
     "BaselineDQN",
     "MLPEncoder",
     "MahjongCNN",

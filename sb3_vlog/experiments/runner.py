@@ -13,6 +13,7 @@ A run directory holds::
 from __future__ import annotations
 
 import json
+import tempfile
 import time
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass
@@ -174,15 +175,17 @@ def run_experiment(
 
     freq = eval_freq or default_eval_freq(steps)
     eval_cls = MaskableEvalCallback if is_masking_supported(eval_env) else EvalCallback
-    evaluation = eval_cls(
-        eval_env,
-        eval_freq=freq,
-        n_eval_episodes=n_eval_episodes,
-        log_path=str(out) if out is not None else None,
-        deterministic=True,
-        verbose=0,
-    )
-    model.learn(steps, callback=CallbackList([evaluation, *callbacks]), progress_bar=progress_bar, tb_log_name=algo)
+    # EvalCallback keeps its evaluations only when it has a log_path: without out_dir, a temporary one
+    with tempfile.TemporaryDirectory() as scratch:
+        evaluation = eval_cls(
+            eval_env,
+            eval_freq=freq,
+            n_eval_episodes=n_eval_episodes,
+            log_path=str(out) if out is not None else scratch,
+            deterministic=True,
+            verbose=0,
+        )
+        model.learn(steps, callback=CallbackList([evaluation, *callbacks]), progress_bar=progress_bar, tb_log_name=algo)
 
     timesteps = [int(t) for t in evaluation.evaluations_timesteps]
     returns = [float(np.mean(r)) for r in evaluation.evaluations_results]

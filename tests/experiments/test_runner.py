@@ -1,0 +1,73 @@
+"""The experiment runner, `sb3-vlog train` and `sb3-vlog plot`."""
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from sb3_vlog.cli import main
+from sb3_vlog.experiments import run_experiment
+from sb3_vlog.experiments.algos import env_defaults, get_method, parse_assignments
+from sb3_vlog.experiments.plotting import find_runs, mean_sem
+
+SMALL = ["learning_starts=50", "policy_kwargs.hidden_size=16", "train_freq=1"]
+
+
+def test_parse_assignments_nests_and_reads_literals() -> None:
+    parsed = parse_assignments(["learning_starts=1000", "policy_kwargs.hidden_size=64", "target_kl=None", "name=abc"])
+    assert parsed == {"learning_starts": 1000, "policy_kwargs": {"hidden_size": 64}, "target_kl": None, "name": "abc"}
+    with pytest.raises(ValueError, match="key=value"):
+        parse_assignments(["learning_starts"])
+
+
+def test_unknown_method_and_teacher_errors() -> None:
+    with pytest.raises(ValueError, match="unknown method 'dqn'"):
+        get_method("dqn")
+    with pytest.raises(ValueError, match="--teacher"):
+        run_experiment("sb3_vlog/OracleHintBandit-v0", "opd", steps=10)
+    with pytest.raises(ValueError, match="only used by the opd method"):
+        run_experiment("sb3_vlog/OracleHintBandit-v0", "vlog", steps=10, teacher="x.zip")
+
+
+def test_paper_architecture_per_env() -> None:
+    assert env_defaults("sb3_vlog/Maze-v0")["features_extractor_class"].__name__ == "MLPEncoder"
+    assert env_defaults("sb3_vlog/NoisyMinAtar-Breakout-v0")["features_extractor_class"].__name__ == "MinAtarCNN"
+    assert env_defaults("sb3_vlog/Mahjong-v0")["hidden_size"] == 1024
+
+
+def test_run_without_out_dir_still_reports_evaluations() -> None:
+    result = run_experiment(
+        "sb3_vlog/OracleHintBandit-v0", "vlog", steps=200, hyperparams=parse_assignments(SMALL), n_eval_episodes=3
+    )
+    assert len(result.timesteps) == 10 and result.timesteps[-1] == 200
+    assert np.isfinite(result.final_return) and result.final_beta is not None and result.final_kl is not None
+    assert result.out_dir is None
+
+
+def test_train_and_plot_commands(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    for algo in ("vlog", "baseline"):
+        for seed in (0, 1):
+            out = tmp_path / "runs" / algo / str(seed)
+            code = main(
+                ["train", "--env", "sb3_vlog/OracleHintBandit-v0", "--algo", algo, "--seed", str(seed), "--steps", "150"]
+                + ["--out", str(out), "--eval-episodes", "2", "--no-progress", "--hp", *SMALL]
+            )
+            assert code == 0
+            for name in ("config.json", "monitor.csv", "evaluations.npz", "model.zip", "result.json"):
+                assert (out / name).exists(), name
+            assert list((out / "tb").iterdir())
+            assert json.loads((out / "config.json").read_text())["hyperparams"]["learning_starts"] == 50
+    assert "vlog on sb3_vlog/OracleHintBandit-v0 (seed 1, 150 steps): final return" in capsys.readouterr().out
+    runs = find_runs([tmp_path / "runs"])
+    assert sorted((r.algo, r.seed) for r in runs) == [("baseline", 0), ("baseline", 1), ("vlog", 0), ("vlog", 1)]
+    assert main(["plot", str(tmp_path / "runs"), "--out", str(tmp_path / "plots"), "--metric", "success"]) == 0
+    assert (tmp_path / "plots" / "sb3_vlog_OracleHintBandit-v0_success.png").stat().st_size > 1000
+    with pytest.raises(ValueError, match="no runs"):
+        find_runs([tmp_path / "plots"])
+
+
+def test_mean_sem() -> None:
+    mean, sem = mean_sem([np.array([1.0, 2.0, 3.0]), np.array([3.0, 4.0])])
+    np.testing.assert_allclose(mean, [2.0, 3.0])
+    np.testing.assert_allclose(sem, [np.std([1, 3], ddof=1) / np.sqrt(2)] * 2)

@@ -33,7 +33,7 @@ test: lint type docs pytest
 
 # the README's main job: a short VLOG-vs-Baseline comparison on the paper's maze (prints results, writes PNGs)
 main: setup
-	$(PY) benchmarks/maze.py --seeds 2 --steps 60000 --learning-starts 5000 --out runs/maze
+	$(PY) benchmarks/maze.py --seeds 1 --steps 50000 --learning-starts 10000 --eval-episodes 3 --algos vlog baseline --out runs/maze
 
 benchmarks: setup
 	$(PY) benchmarks/memory.py

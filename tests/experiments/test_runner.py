@@ -50,8 +50,10 @@ def test_train_and_plot_commands(tmp_path: Path, capsys: pytest.CaptureFixture) 
         for seed in (0, 1):
             out = tmp_path / "runs" / algo / str(seed)
             code = main(
-                ["train", "--env", "sb3_vlog/OracleHintBandit-v0", "--algo", algo, "--seed", str(seed), "--steps", "150"]
-                + ["--out", str(out), "--eval-episodes", "2", "--no-progress", "--hp", *SMALL]
+                [
+                    *("train", "--env", "sb3_vlog/OracleHintBandit-v0", "--algo", algo, "--seed", str(seed)),
+                    *("--steps", "150", "--out", str(out), "--eval-episodes", "2", "--no-progress", "--hp", *SMALL),
+                ]
             )
             assert code == 0
             for name in ("config.json", "monitor.csv", "evaluations.npz", "model.zip", "result.json"):

@@ -1,30 +1,35 @@
 """Training throughput (env steps/s): SB3's DQN vs VLOGDQN vs BaselineDQN on noisy MinAtar Breakout.
 
-All three run in this one process, one after another, with the same settings: the paper's MinAtar
-CNN (:class:`~sb3_vlog.MinAtarCNN`) with hidden size 256, batch 128, one gradient step every 4 env
-steps, one torch thread, the same replay-buffer size, target update interval, learning rate, gamma
-and epsilon. SB3's ``DQN`` cannot read a Dict observation, so it gets the executor frame only
-(a wrapper drops the oracle) and a ``[256, 256]`` Q head on the same CNN.
+All of them run in this one process, one after another, with the same settings: the paper's
+MinAtar CNN (:class:`~sb3_vlog.MinAtarCNN`, the same class, so its fast forward pass serves SB3's
+DQN too) with hidden size 256, batch 128, one gradient step every 4 env steps, one torch thread, the
+same replay-buffer size, target update interval, learning rate, gamma and epsilon. SB3's ``DQN``
+cannot read a Dict observation, so it gets the executor frame only (a wrapper drops the oracle)
+and a ``[256, 256]`` Q head on the CNN; it stays SB3's DQN (max-target, gradient clipping at 10),
+while VLOGDQN and BaselineDQN compute the paper's double-DQN target. ``--algos ... dqn-plain`` adds
+SB3's DQN on the plain ``nn.Sequential`` of the same layers (how one would write the CNN for SB3).
 
 Each algorithm first fills its buffer with ``--warmup`` random-action steps (``learning_starts``);
 the clock starts after the warm-up and runs over the next ``--steps`` env steps, which include the
 gradient steps (one per 4 env steps) and everything SB3's collect loop does per step. On CUDA the
-device is synchronised at both ends of the clock.
+device is synchronised at both ends of the clock. With ``--rounds R`` the timed steps are run in R
+chunks, the algorithms taking turns, so that a change of load on a shared machine hits all alike.
 
-The last line is ``vlog/dqn speed ratio: X`` (VLOGDQN's env steps/s over DQN's).
+Each line gives env steps per wall-clock second and, beside it, per CPU-second of this process.
+The last line is ``vlog/dqn speed ratio: X`` (VLOGDQN's wall-clock env steps/s over DQN's).
 
 Usage::
 
     python benchmarks/throughput.py                      # 2,000 warm-up + 4,000 timed steps each
     python benchmarks/throughput.py --steps 8000 --device cuda
     python benchmarks/throughput.py --algos vlog dqn     # a subset, in this order
+    python benchmarks/throughput.py --rounds 4           # round-robin chunks on a busy machine
 """
 
 from __future__ import annotations
 
 import argparse
 import time
-from collections.abc import Callable
 from typing import Any, NamedTuple
 
 import gymnasium as gym
@@ -79,8 +84,8 @@ class Throughput(NamedTuple):
 
 class TimedSteps(BaseCallback):
     """
-    Starts the clocks (wall and process CPU time) once ``warmup`` env steps are done and stops
-    them at the end; shows progress.
+    Clocks (wall and process CPU time) the env steps after the first ``warmup`` ones, over one or
+    several ``learn()`` calls; shows progress.
 
     :param warmup: env steps before the clock starts
     :param total: all env steps of the run (for the progress bar)
@@ -92,32 +97,43 @@ class TimedSteps(BaseCallback):
         super().__init__()
         self.warmup = warmup
         self.cuda = cuda
-        self.start: tuple[float, float] | None = None
-        self.stop: tuple[float, float] | None = None
+        self.wall = 0.0
+        self.cpu = 0.0
+        self.timed_steps = 0
+        self._start: tuple[float, float, int] | None = None
         self._bar = tqdm(total=total, desc=label, unit="step", mininterval=1.0, leave=False)
         self._shown = 0
 
-    def _clock(self) -> tuple[float, float]:
+    def _clock(self) -> tuple[float, float, int]:
         if self.cuda:
             th.cuda.synchronize()
-        return time.perf_counter(), time.process_time()
+        return time.perf_counter(), time.process_time(), self.num_timesteps
+
+    def _on_training_start(self) -> None:
+        if self.num_timesteps >= self.warmup:  # a later learn() call: all of it is timed
+            self._start = self._clock()
 
     def _on_step(self) -> bool:
         if self.num_timesteps == self.warmup:
-            self.start = self._clock()
+            self._start = self._clock()
         if self.num_timesteps - self._shown >= 500:
             self._bar.update(self.num_timesteps - self._shown)
             self._shown = self.num_timesteps
         return True
 
     def _on_training_end(self) -> None:
-        self.stop = self._clock()
-        self._bar.close()
+        if self._start is not None:
+            wall, cpu, steps = self._clock()
+            self.wall += wall - self._start[0]
+            self.cpu += cpu - self._start[1]
+            self.timed_steps += steps - self._start[2]
+            self._start = None
 
-    def throughput(self, steps: int) -> Throughput:
-        """``steps`` divided by the elapsed wall and CPU seconds."""
-        assert self.start is not None and self.stop is not None, "the run ended before the warm-up was over"
-        return Throughput(steps / (self.stop[0] - self.start[0]), steps / (self.stop[1] - self.start[1]))
+    def throughput(self) -> Throughput:
+        """The timed env steps divided by the elapsed wall and CPU seconds."""
+        assert self.timed_steps > 0, "no env step after the warm-up was timed"
+        self._bar.close()
+        return Throughput(self.timed_steps / self.wall, self.timed_steps / self.cpu)
 
 
 def common_settings(args: argparse.Namespace) -> dict[str, Any]:
@@ -157,12 +173,36 @@ def make_model(algo: str, args: argparse.Namespace) -> BaseAlgorithm:
     raise ValueError(f"unknown algorithm {algo!r}; choose from {list(ALGOS)}.")
 
 
-def steps_per_second(algo: str, args: argparse.Namespace) -> Throughput:
-    """Env steps/s of ``algo`` over ``args.steps`` steps after the warm-up."""
-    model = make_model(algo, args)
-    timer = TimedSteps(args.warmup, args.warmup + args.steps, LABELS[algo], cuda=model.device.type == "cuda")
-    model.learn(args.warmup + args.steps, callback=timer)
-    return timer.throughput(args.steps)
+class TimedRun:
+    """
+    One algorithm of the benchmark: built at the first :meth:`advance`, which runs the warm-up too.
+
+    :param algo: one of :data:`ALGOS`
+    :param args: the benchmark's arguments
+    """
+
+    def __init__(self, algo: str, args: argparse.Namespace) -> None:
+        self.algo = algo
+        self.args = args
+        self.model: BaseAlgorithm | None = None
+        self.timer: TimedSteps | None = None
+
+    def advance(self, steps: int) -> None:
+        """
+        Run ``steps`` more timed env steps (after the warm-up, the first time). SB3 collects
+        ``train_freq`` steps at a time, so up to 3 more may run; the timer counts those it ran.
+        """
+        if self.model is None:
+            self.model = make_model(self.algo, self.args)
+            total = self.args.warmup + self.args.steps
+            self.timer = TimedSteps(self.args.warmup, total, LABELS[self.algo], cuda=self.model.device.type == "cuda")
+            self.model.learn(self.args.warmup + steps, callback=self.timer)
+        else:
+            self.model.learn(steps, callback=self.timer, reset_num_timesteps=False)
+
+    def throughput(self) -> Throughput:
+        assert self.timer is not None, "advance() was never called"
+        return self.timer.throughput()
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
@@ -174,6 +214,13 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     parser.add_argument("--threads", type=int, default=1, help="torch.set_num_threads")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument(
+        "--rounds",
+        type=int,
+        default=1,
+        help="split the timed steps into this many chunks and run the algorithms round-robin "
+        "(evens out changing load on a shared machine); 1: one algorithm after another",
+    )
+    parser.add_argument(
         "--algos",
         nargs="+",
         choices=ALGOS,
@@ -183,6 +230,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     args = parser.parse_args(argv)
     if args.steps < 1 or args.warmup < 1:
         parser.error(f"--steps and --warmup must be >= 1, got {args.steps} and {args.warmup}")
+    if not 1 <= args.rounds <= args.steps:
+        parser.error(f"--rounds must be between 1 and --steps ({args.steps}), got {args.rounds}")
     if args.warmup < 128:
         parser.error(f"--warmup must be >= the batch size 128 (the first gradient step samples a batch), got {args.warmup}")
     if args.device.startswith("cuda") and not th.cuda.is_available():
@@ -190,28 +239,31 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     return args
 
 
-def main(
-    argv: list[str] | None = None, run: Callable[[str, argparse.Namespace], Throughput] = steps_per_second
-) -> dict[str, Throughput]:
+def main(argv: list[str] | None = None) -> dict[str, Throughput]:
     """
     Run the benchmark and print the figures: env steps/s (wall clock) of each algorithm, with the
     steps per CPU-second of this process beside them (less sensitive to other load on the machine;
-    GPU time is not in it), and the ratios of the wall-clock figures.
+    GPU time is not in it), and the ratios of the wall-clock figures, the last line being
+    ``vlog/dqn speed ratio: X``.
 
     :param argv: command-line arguments (default: ``sys.argv``)
-    :param run: measures one algorithm's throughput (tests pass a stub)
     :return: the throughput of each algorithm
     """
     args = parse_args(argv)
     th.set_num_threads(args.threads)
     print(
         f"{ENV_ID}, device={args.device}, torch threads={args.threads}, warm-up {args.warmup:,} steps, "
-        f"timed {args.steps:,} steps, batch 128, train_freq 4, buffer {args.buffer_size:,}"
+        f"timed {args.steps:,} steps in {args.rounds} round(s), batch 128, train_freq 4, buffer {args.buffer_size:,}"
     )
+    runs = {algo: TimedRun(algo, args) for algo in args.algos}
+    chunks = [len(part) for part in np.array_split(np.arange(args.steps), args.rounds)]
     results: dict[str, Throughput] = {}
-    for algo in args.algos:
-        results[algo] = run(algo, args)
-        print(f"{LABELS[algo]:<20} {results[algo].wall:8.1f} env steps/s   ({results[algo].cpu:.1f} per CPU-second)")
+    for i, chunk in enumerate(chunks):
+        for algo, run in runs.items():
+            run.advance(chunk)
+            if i == len(chunks) - 1:
+                results[algo] = run.throughput()
+                print(f"{LABELS[algo]:<20} {results[algo].wall:8.1f} env steps/s   ({results[algo].cpu:.1f} per CPU-second)")
     if "vlog" in results and "dqn-plain" in results:
         print(f"vlog/dqn(plain CNN) speed ratio: {results['vlog'].wall / results['dqn-plain'].wall:.2f}")
     if "vlog" in results and "dqn" in results:

@@ -21,7 +21,8 @@ def load_script():
 
 def test_tiny_run_prints_each_algorithm_and_the_ratio_last() -> None:
     pytest.importorskip("minatar")
-    args = ["--steps", "24", "--warmup", "128", "--buffer-size", "500", "--algos", "dqn", "vlog", "baseline", "dqn-plain"]
+    args = ["--steps", "24", "--warmup", "128", "--buffer-size", "500", "--rounds", "2"]
+    args += ["--algos", "dqn", "vlog", "baseline", "dqn-plain"]
     out = subprocess.run([sys.executable, str(SCRIPT), *args], capture_output=True, text=True, check=True, timeout=300)
     lines = out.stdout.strip().splitlines()
     figures = {}
@@ -63,3 +64,18 @@ def test_bad_arguments_are_refused() -> None:
         bench.parse_args(["--warmup", "64"])
     with pytest.raises(SystemExit):
         bench.parse_args(["--steps", "0"])
+    with pytest.raises(SystemExit):
+        bench.parse_args(["--steps", "10", "--rounds", "11"])
+
+
+def test_rounds_time_every_step_after_the_warm_up() -> None:
+    pytest.importorskip("minatar")
+    bench = load_script()
+    args = bench.parse_args(["--steps", "30", "--warmup", "128", "--buffer-size", "500", "--rounds", "3"])
+    run = bench.TimedRun("baseline", args)
+    for _ in range(3):
+        run.advance(10)
+    # SB3 collects train_freq=4 steps at a time, so each chunk may run a few steps more: all are timed
+    assert 128 + 30 <= run.model.num_timesteps <= 128 + 30 + 3 * 3
+    assert run.timer.timed_steps == run.model.num_timesteps - 128
+    assert run.throughput().wall > 0

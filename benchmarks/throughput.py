@@ -160,10 +160,10 @@ def make_model(algo: str, args: argparse.Namespace) -> BaseAlgorithm:
     """One freshly built algorithm on a fresh env."""
     settings = common_settings(args)
     if algo in ("dqn", "dqn-plain"):
-        env = ExecutorOnly(gym.make(ENV_ID))
+        frames = ExecutorOnly(gym.make(ENV_ID))
         extractor = MinAtarCNN if algo == "dqn" else PlainMinAtarCNN
         policy_kwargs = dict(features_extractor_class=extractor, net_arch=[256, 256])
-        return DQN("CnnPolicy", env, policy_kwargs=policy_kwargs, **settings)
+        return DQN("CnnPolicy", frames, policy_kwargs=policy_kwargs, **settings)
     env = gym.make(ENV_ID)
     policy_kwargs = dict(features_extractor_class=MinAtarCNN, hidden_size=256)
     if algo == "vlog":

@@ -142,7 +142,9 @@ def plot_beta_study(study: optuna.Study, out: str | Path, title: str | None = No
     adaptive = [p for p in points if p.mode == "adaptive" and p.state == "COMPLETE"]
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.2), sharex=True)
     all_betas = [p.value for p in fixed] + [b for p in adaptive for b in p.final_betas]
-    for ax, metric, label in zip(axes, ("final", "auc"), ("final return", "AUC (mean return over training)"), strict=True):
+    for ax, metric, label in zip(
+        axes, ("final", "auc"), ("final (last evaluation)", "AUC (mean of all evaluations)"), strict=True
+    ):
         ok = [p for p in fixed if p.state == "COMPLETE"]
         if ok:
             xs = [p.value for p in ok]
@@ -183,7 +185,8 @@ def plot_beta_study(study: optuna.Study, out: str | Path, title: str | None = No
         if all_betas:
             _decade_ticks(ax, min(all_betas), max(all_betas))
         ax.set_xlabel("beta (fixed during training)")
-        ax.set_ylabel(f"mean evaluation return: {label}")
+        ax.set_ylabel("mean evaluation return")
+        ax.set_title(label, fontsize=10)
         ax.grid(alpha=0.3)
     axes[0].legend(fontsize=8, loc="best")
     n_seeds = len(config.seeds)

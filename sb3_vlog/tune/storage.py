@@ -13,7 +13,7 @@ Storage URLs (``--storage``):
 
 A killed worker leaves its trial RUNNING. For database storages Optuna's heartbeat marks such a
 trial FAIL once it has not beaten for ``grace_period`` seconds, and the trial is queued again with
-the same parameters (:class:`RetryHeartbeatStaleTrialCallback`). Journal storages have no heartbeat
+the same parameters (:class:`RequeueTrial`). Journal storages have no heartbeat
 in Optuna; :class:`HeartbeatJournalStorage` adds one (a system attribute of the trial holds the
 last beat), so ``study.optimize`` fails and re-queues dead workers' trials there in the same way.
 """
@@ -21,6 +21,7 @@ last beat), so ``study.optimize`` fails and re-queues dead workers' trials there
 from __future__ import annotations
 
 import contextlib
+import inspect
 import os
 import re
 import socket
@@ -32,19 +33,16 @@ from typing import Any
 import optuna
 from optuna.storages import BaseStorage, JournalStorage, RDBStorage
 from optuna.storages._heartbeat import BaseHeartbeat, is_heartbeat_enabled
-from optuna.trial import FrozenTrial, TrialState
-
-try:  # optuna >= 4.9
-    from optuna.storages import RetryHeartbeatStaleTrialCallback as _RetryStale
-
-    _STALE_CALLBACK_KWARG = "heartbeat_stale_trial_callback"
-except ImportError:  # pragma: no cover - older optuna
-    from optuna.storages import RetryFailedTrialCallback as _RetryStale  # type: ignore[no-redef]
-
-    _STALE_CALLBACK_KWARG = "failed_trial_callback"
-
 from optuna.storages.journal import JournalFileBackend
 from optuna.storages.journal._file import BaseJournalFileLock
+from optuna.trial import FrozenTrial, TrialState
+
+# optuna >= 4.9 names it heartbeat_stale_trial_callback, earlier versions failed_trial_callback
+_STALE_CALLBACK_KWARG = (
+    "heartbeat_stale_trial_callback"
+    if "heartbeat_stale_trial_callback" in inspect.signature(RDBStorage.__init__).parameters
+    else "failed_trial_callback"
+)
 
 try:
     import fcntl
@@ -75,9 +73,48 @@ def _quiet() -> Iterator[None]:
         yield
 
 
-def _retry_callback(max_retry: int | None) -> Any:
-    with _quiet():
-        return _RetryStale(max_retry)
+WORKER_ATTR = "worker"
+"""Trial user attribute ``host:pid`` of the worker running it, set right after its first heartbeat."""
+
+FAIL_REASON_ATTR = "fail_reason"
+"""Trial user attribute with the error of a failed trial."""
+
+PRUNE_REASON_ATTR = "prune_reason"
+"""Trial user attribute saying why a trial was pruned."""
+
+_PER_RUN_USER_ATTRS = (WORKER_ATTR, FAIL_REASON_ATTR, PRUNE_REASON_ATTR)
+_PER_RUN_SYSTEM_ATTRS = (JOURNAL_HEARTBEAT_ATTR, "fail_reason")
+
+
+class RequeueTrial:
+    """
+    Queue a WAITING copy of a lost trial (its worker died or was interrupted): the same parameters
+    and user attributes, without what belonged to the lost run (its worker, failure reason and last
+    heartbeat). As Optuna's ``RetryHeartbeatStaleTrialCallback``, the copy's system attributes
+    ``failed_trial`` (the first lost trial) and ``retry_history`` (all of them) say where it comes from.
+
+    :param max_retry: how often one grid point is queued again (``None``: always)
+    """
+
+    def __init__(self, max_retry: int | None = 3) -> None:
+        self.max_retry = max_retry
+
+    def __call__(self, study: optuna.Study, trial: FrozenTrial) -> None:
+        history = [*trial.system_attrs.get("retry_history", []), trial.number]
+        if self.max_retry is not None and len(history) > self.max_retry:
+            return
+        system_attrs = {k: v for k, v in trial.system_attrs.items() if k not in _PER_RUN_SYSTEM_ATTRS}
+        system_attrs["failed_trial"] = system_attrs.get("failed_trial", trial.number)
+        system_attrs["retry_history"] = history
+        study.add_trial(
+            optuna.trial.create_trial(
+                state=TrialState.WAITING,
+                params=trial.params,
+                distributions=trial.distributions,
+                user_attrs={k: v for k, v in trial.user_attrs.items() if k not in _PER_RUN_USER_ATTRS},
+                system_attrs=system_attrs,
+            )
+        )
 
 
 def worker_name() -> str:
@@ -186,7 +223,7 @@ class HeartbeatJournalStorage(JournalStorage, BaseHeartbeat):
         super().__init__(log_storage)
         self.heartbeat_interval = heartbeat_interval
         self.grace_period = grace_period if grace_period is not None else DEFAULT_GRACE_PERIOD
-        self.heartbeat_stale_trial_callback = _retry_callback(max_retry) if heartbeat_interval else None
+        self.heartbeat_stale_trial_callback = RequeueTrial(max_retry) if heartbeat_interval else None
 
     def record_heartbeat(self, trial_id: int) -> None:
         self.set_trial_system_attr(trial_id, JOURNAL_HEARTBEAT_ATTR, time.time())
@@ -309,7 +346,7 @@ def make_storage(
         engine_kwargs["pool_pre_ping"] = True
     kwargs: dict[str, Any] = {}
     if heartbeat is not None:
-        kwargs = dict(heartbeat_interval=heartbeat, grace_period=grace, **{_STALE_CALLBACK_KWARG: _retry_callback(max_retry)})
+        kwargs = dict(heartbeat_interval=heartbeat, grace_period=grace, **{_STALE_CALLBACK_KWARG: RequeueTrial(max_retry)})
     storage = _rdb_storage(url, engine_kwargs, kwargs)
     if is_sqlite:
         _sqlite_immediate_transactions(storage)
@@ -332,11 +369,8 @@ def grace_period(storage: BaseStorage) -> int | None:
 def requeue_trial(study: optuna.Study, trial: FrozenTrial, max_retry: int | None = None) -> None:
     """Queue a copy of a finished ``trial`` (same parameters and user attributes; its system
     attribute ``failed_trial`` names the original), as a dead worker's trial is."""
-    _retry_callback(max_retry)(study, trial)
+    RequeueTrial(max_retry)(study, trial)
 
-
-WORKER_ATTR = "worker"
-"""Trial user attribute ``host:pid`` of the worker running it, set right after its first heartbeat."""
 
 # (study id, trial id) -> when this process first saw the trial RUNNING without a worker (monotonic clock)
 _UNBEATEN: dict[tuple[int, int], float] = {}

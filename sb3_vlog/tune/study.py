@@ -32,6 +32,8 @@ from optuna.trial import FrozenTrial, TrialState
 
 from sb3_vlog.experiments.algos import get_method, parse_assignments
 from sb3_vlog.tune.storage import (
+    FAIL_REASON_ATTR,
+    PRUNE_REASON_ATTR,
     WORKER_ATTR,
     fail_stale_trials,
     grace_period,
@@ -49,12 +51,6 @@ PLAN_READY_ATTR = "sb3_vlog_plan_ready"
 
 PLAN_KEY_ATTR = "plan_key"
 """Trial user attribute naming the grid point a planned trial runs."""
-
-FAIL_REASON_ATTR = "fail_reason"
-"""Trial user attribute with the error of a failed trial."""
-
-PRUNE_REASON_ATTR = "prune_reason"
-"""Trial user attribute saying why a trial was pruned."""
 
 DEFAULT_BETAS: tuple[float, ...] = (1e-4, 1e-3, 1e-2, 1e-1, 1.0, 10.0, 100.0)
 """The fixed-beta grid: one value per decade, 1e-4 .. 1e2."""

@@ -50,7 +50,9 @@ def test_journal_heartbeat_fails_and_requeues_a_silent_trial(tmp_path: Path) -> 
     assert states[silent.number] == TrialState.FAIL and states[alive.number] == TrialState.RUNNING
     retry = study.trials[-1]
     assert retry.state == TrialState.WAITING and retry.params == {"x": 1.0}
-    assert retry.user_attrs["plan_key"] == "x=1" and retry.system_attrs["failed_trial"] == silent.number
+    assert retry.user_attrs == {"plan_key": "x=1"}  # the lost run's worker is not copied
+    assert retry.system_attrs["failed_trial"] == silent.number and retry.system_attrs["retry_history"] == [silent.number]
+    assert st.JOURNAL_HEARTBEAT_ATTR not in retry.system_attrs  # nor its last heartbeat
     assert st.fail_stale_trials(study) == []  # nothing stale is left
 
 
@@ -94,3 +96,27 @@ def test_the_journal_lock_is_released_when_its_holder_is_killed(tmp_path: Path) 
     assert lock.acquire()
     lock.release()
     assert time.monotonic() - start < 1.0
+
+
+@pytest.mark.filterwarnings("ignore:Heartbeat of storage")
+def test_an_interrupted_trial_is_failed_and_queued_again_and_retries_are_bounded(tmp_path: Path) -> None:
+    from sb3_vlog.tune.study import run_trial
+
+    study = optuna.create_study(storage=st.make_storage(f"sqlite:///{tmp_path / 's.db'}", 1, 2), study_name="s")
+    study.enqueue_trial({"x": 1.0}, user_attrs={"plan_key": "x=1"})
+
+    def interrupted(trial: optuna.Trial) -> float:
+        trial.suggest_float("x", 0, 2)
+        raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        run_trial(study, interrupted, study.ask())
+    lost, copy = study.trials
+    assert lost.state == TrialState.FAIL and "interrupted" in lost.user_attrs[st.FAIL_REASON_ATTR]
+    assert copy.state == TrialState.WAITING and copy.params == {"x": 1.0} and copy.user_attrs == {"plan_key": "x=1"}
+    # a grid point is queued again at most max_retry times: trial 0 and its retries 1, 2
+    requeue = st.RequeueTrial(max_retry=2)
+    requeue(study, copy)
+    assert len(study.trials) == 3 and study.trials[-1].system_attrs["retry_history"] == [0, 1]
+    requeue(study, study.trials[-1])
+    assert len(study.trials) == 3

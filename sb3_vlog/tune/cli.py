@@ -394,7 +394,9 @@ def _print_search(study: optuna.Study, top: int) -> None:
     print("trials: " + ", ".join(f"{n} {s}" for s, n in counts.items() if n))
     for trial in sorted(complete, key=lambda t: t.value if t.value is not None else float("-inf"), reverse=True)[:top]:
         params = ", ".join(f"{k}={v:.3g}" if isinstance(v, float) else f"{k}={v}" for k, v in trial.params.items())
-        print(f"  trial {trial.number}: {trial.value:.4g}  {params}")
+        overridden = trial.user_attrs.get("overridden_by_hp")
+        note = f"  (sampled; --hp set {', '.join(overridden)})" if overridden else ""
+        print(f"  trial {trial.number}: {trial.value:.4g}  {params}{note}")
 
 
 def _plot(args: argparse.Namespace) -> int:

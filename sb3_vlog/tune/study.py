@@ -94,7 +94,13 @@ class RunSpec:
 
     def validate(self) -> None:
         """:raises ValueError: naming the first bad field and how to fix it"""
-        get_method(self.algo)
+        spec = get_method(self.algo)
+        if spec.needs_teacher and self.teacher is None:
+            raise ValueError(
+                f"method {self.algo!r} distils from a trained Oracle model: pass --teacher PATH (an OracleDQN .zip)."
+            )
+        if not spec.needs_teacher and self.teacher is not None:
+            raise ValueError(f"--teacher is only used by methods that distil (opd), not {self.algo!r}.")
         if self.steps < 1:
             raise ValueError(f"--steps must be >= 1, got {self.steps}.")
         if not self.seeds:

@@ -124,6 +124,9 @@ def test_cli_reports_bad_input_in_one_line(tmp_path: Path, capsys) -> None:
     args = ["study", "beta", "--env", "sb3_vlog/OracleHintBandit-v0", "--steps", "10", "--betas", "abc"]
     assert main([*args, "--storage", url, "--study-name", "x"]) == 2
     assert "'abc' is not a number" in capsys.readouterr().err
+    search = ["study", "search", "--env", "sb3_vlog/OracleHintBandit-v0", "--steps", "10", "--algo", "opd"]
+    assert main([*search, "--storage", url, "--study-name", "y"]) == 2
+    assert "pass --teacher PATH" in capsys.readouterr().err
     assert main(["study", "plot", "--storage", "studies.txt", "--study-name", "x"]) == 2
     assert "neither a URL nor a known file" in capsys.readouterr().err
 

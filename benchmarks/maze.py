@@ -11,6 +11,7 @@ Not part of the test suite (the paper trains 4M steps x 8 seeds).
 from __future__ import annotations
 
 import argparse
+import csv
 import time
 from pathlib import Path
 
@@ -20,6 +21,13 @@ import torch as th
 from sb3_vlog.experiments import method_names, run_experiment
 from sb3_vlog.experiments.algos import parse_assignments
 from sb3_vlog.experiments.plotting import find_runs, plot_learning_curves, plot_maze_pca
+
+
+def training_goal_reaches(run_dir: Path, max_episode_steps: int) -> tuple[int, int]:
+    """(training episodes that reached the goal, training episodes) from the run's monitor.csv."""
+    with open(run_dir / "monitor.csv") as f:
+        rows = list(csv.DictReader(line for line in f if not line.startswith("#")))
+    return sum(int(row["l"]) < max_episode_steps for row in rows), len(rows)
 
 
 def main() -> None:
@@ -40,6 +48,7 @@ def main() -> None:
     hyperparams = {"learning_starts": learning_starts, **parse_assignments(args.hp)}
     out = Path(args.out)
     finals: dict[str, list[float]] = {algo: [] for algo in args.algos}
+    reaches: dict[str, list[tuple[int, int]]] = {algo: [] for algo in args.algos}
     started = time.perf_counter()
     for seed in range(args.seeds):
         for algo in args.algos:
@@ -55,7 +64,12 @@ def main() -> None:
                 progress_bar=True,
             )
             finals[algo].append(result.success_rates[-1])
-            print(f"{algo:>16} seed {seed}: final success {result.success_rates[-1]:.2f} ({result.wall_time_s:.0f} s)")
+            reaches[algo].append(training_goal_reaches(out / algo / f"seed_{seed}", args.max_episode_steps))
+            goal, episodes = reaches[algo][-1]
+            print(
+                f"{algo:>16} seed {seed}: final success {result.success_rates[-1]:.2f}, "
+                f"training episodes that reached the goal {goal}/{episodes} ({result.wall_time_s:.0f} s)"
+            )
 
     print(f"\nmaze, {args.seeds} seeds x {args.steps} steps (learning_starts {learning_starts}), final success rate:")
     print("  ".join(f"{algo:>16}" for algo in args.algos))
@@ -65,6 +79,8 @@ def main() -> None:
         sem = values.std(ddof=1) / np.sqrt(len(values)) if len(values) > 1 else 0.0
         cells.append(f"{values.mean():>9.2f} ± {sem:.2f}")
     print("  ".join(f"{c:>16}" for c in cells))
+    print("training episodes that reached the goal (all seeds):")
+    print("  ".join(f"{f'{sum(g for g, _ in reaches[a])}/{sum(n for _, n in reaches[a])}':>16}" for a in args.algos))
     runs = find_runs([out])
     for path in [*plot_learning_curves(runs, out, metric="success"), *plot_maze_pca(runs, out)]:
         print(f"wrote {path}")

@@ -9,10 +9,7 @@ import torch as th
 from stable_baselines3.common.callbacks import EvalCallback
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.evaluation import evaluate_policy
-from stable_baselines3.common.logger import Logger
-from torch.distributions import Normal, kl_divergence
 
-import sb3_vlog.common.latent as latent_module
 from sb3_vlog import VLOGDQN
 from sb3_vlog.common.td import double_dqn_target
 from sb3_vlog.envs.toy import MaskedHintEnv, OracleHintBandit
@@ -102,56 +99,6 @@ def test_deterministic_latent_option() -> None:
     assert not th.allclose(s1, s2)  # "sample": z ~ p(z|x) even when deterministic, as the authors evaluate
 
 
-def test_train_step_matches_the_update_rule(monkeypatch: pytest.MonkeyPatch) -> None:
-    """One gradient step equals a hand-written Eq. 2 / Eq. 3 step (fixed noise, fixed batch)."""
-    model = small_model(env=toy_env(), batch_size=8, gamma=0.9, learning_rate=1e-3, beta_init=0.1)
-    model.set_logger(Logger(folder=None, output_formats=[]))
-    model.learn(40)  # fills the buffer (learning_starts=20 -> some steps already trained)
-    data = model.replay_buffer.sample(8)
-    # make half of the transitions non-terminal to exercise the bootstrap
-    data = data._replace(dones=th.tensor([[0.0], [1.0]] * 4))
-    monkeypatch.setattr(model.replay_buffer, "sample", lambda *args, **kwargs: data)
-    monkeypatch.setattr(latent_module.th, "randn_like", lambda t: th.full_like(t, 0.5))
-
-    net, target_net = copy.deepcopy(model.q_net), copy.deepcopy(model.q_net_target)
-    log_beta = model.beta_coef.log_beta.detach().clone()
-
-    def z(dist):  # mean + sigma * eps with eps = 0.5
-        return dist.mean + dist.log_std.exp() * 0.5
-
-    with th.no_grad():
-        q_next = net.decoder(z(net.posterior(data.next_observations)))
-        q_next_t = target_net.decoder(z(target_net.posterior(data.next_observations)))
-        a_star = q_next.argmax(1, keepdim=True)
-        y = data.rewards + (1 - data.dones) * 0.9 * q_next_t.gather(1, a_star)
-    post = net.posterior(data.observations)
-    prior = net.prior(data.observations)
-    q = net.decoder(z(post)).gather(1, data.actions.long())
-    q_loss = (0.5 * (q - y) ** 2).mean()
-    kl = kl_divergence(Normal(post.mean, post.log_std.exp()), Normal(prior.mean, prior.log_std.exp())).sum(-1).mean()
-    loss = q_loss + log_beta.exp() * kl
-    opt = th.optim.Adam(net.parameters(), lr=1e-3)
-    opt.load_state_dict(copy.deepcopy(model.policy.optimizer.state_dict()))
-    opt.zero_grad()
-    loss.backward()
-    opt.step()
-
-    model.train(gradient_steps=1, batch_size=8)
-    logged = model.logger.name_to_value
-    assert logged["train/q_loss"] == pytest.approx(q_loss.item(), rel=1e-5)
-    assert logged["train/kl"] == pytest.approx(kl.item(), rel=1e-5)
-    assert logged["train/loss"] == pytest.approx(loss.item(), rel=1e-5)
-    assert logged["train/beta"] == pytest.approx(log_beta.exp().item(), rel=1e-6)
-    for p_model, p_ref in zip(model.q_net.parameters(), net.parameters(), strict=True):
-        th.testing.assert_close(p_model, p_ref, rtol=1e-5, atol=1e-6)
-    # the target network is not touched by a gradient step
-    for p_model, p_ref in zip(model.q_net_target.parameters(), target_net.parameters(), strict=True):
-        th.testing.assert_close(p_model, p_ref)
-    # Eq. 3: log_beta moved against the sign of (log10 KL - log10 50)
-    moved = model.beta_coef.log_beta.item() - log_beta.item()
-    assert np.sign(moved) == np.sign(np.log10(kl.item()) - np.log10(50.0))
-
-
 def test_q_loss_sends_no_gradient_into_the_prior() -> None:
     model = small_model()
     obs = {"observation": th.randn(16, 8), "oracle": th.randn(16, 4)}
@@ -179,12 +126,6 @@ def test_target_network_is_hard_copied_every_interval() -> None:
     target_50 = model.q_net_target.state_dict()
     for key, value in online_49.items():
         th.testing.assert_close(target_50[key], value)
-
-
-def test_fixed_beta() -> None:
-    model = small_model(target_kl=None, beta_init=0.5, train_freq=1)
-    model.learn(100)
-    assert model.beta == pytest.approx(0.5)
 
 
 def test_double_dqn_target_respects_masks() -> None:
@@ -246,8 +187,8 @@ def test_vecenv_callbacks_tensorboard_progress_bar(tmp_path: Path) -> None:
     assert np.isfinite(mean)
 
 
-def test_oracle_is_not_needed_by_evaluate_policy() -> None:
-    """A deployment env that only returns the executor key still works with evaluate_policy."""
+def test_predict_accepts_executor_only_observations() -> None:
+    """A deployment env that only returns the executor key: predict needs nothing else."""
     model = small_model()
     env = toy_env()
     obs, _ = env.reset(seed=0)

@@ -1,6 +1,6 @@
 """VLOGQRDQN: the quantile decoder, the quantile target, acting, the runner, CLI and plots.
 
-Its pinned training step is in test_vlog_shared.py, beside VLOGDQN's.
+Its pinned training step is in tests/common/test_vlog_shared.py, beside VLOGDQN's.
 """
 
 import json

@@ -262,6 +262,21 @@ def _set_threads(args: argparse.Namespace) -> None:
     th.set_num_threads(args.torch_threads)
 
 
+def _run_settings(args: argparse.Namespace) -> dict[str, Any]:
+    """The run settings shared by beta studies and searches (env, method, budget, seeds, evaluation)."""
+    return dict(
+        env_id=args.env_id,
+        algo=args.algo,
+        steps=args.steps,
+        seeds=_seeds(args),
+        hyperparams=list(args.hp),
+        env_kwargs=list(args.env_kwargs),
+        metric=args.metric,
+        eval_freq=args.eval_freq,
+        n_eval_episodes=args.n_eval_episodes,
+    )
+
+
 def _beta(args: argparse.Namespace) -> int:
     from tqdm.auto import tqdm
 
@@ -273,15 +288,7 @@ def _beta(args: argparse.Namespace) -> int:
     config = None
     if _creating(args):
         config = BetaStudyConfig(
-            env_id=args.env_id,
-            algo=args.algo,
-            steps=args.steps,
-            seeds=_seeds(args),
-            hyperparams=list(args.hp),
-            env_kwargs=list(args.env_kwargs),
-            metric=args.metric,
-            eval_freq=args.eval_freq,
-            n_eval_episodes=args.n_eval_episodes,
+            **_run_settings(args),
             env_modules=list(args.env_module),
             betas=parse_floats(args.betas, "--betas") if args.betas is not None else list(DEFAULT_BETAS),
             target_kls=parse_floats(args.target_kls, "--target-kls")
@@ -335,15 +342,7 @@ def _search(args: argparse.Namespace) -> int:
     config = None
     if _creating(args):
         config = SearchConfig(
-            env_id=args.env_id,
-            algo=args.algo,
-            steps=args.steps,
-            seeds=_seeds(args),
-            hyperparams=list(args.hp),
-            env_kwargs=list(args.env_kwargs),
-            metric=args.metric,
-            eval_freq=args.eval_freq,
-            n_eval_episodes=args.n_eval_episodes,
+            **_run_settings(args),
             teacher=args.teacher,
             env_modules=list(args.env_module),
             n_trials=args.n_trials if args.n_trials is not None else 20,

@@ -244,7 +244,9 @@ class OracleDQNBase(DQN):
         actions, state = self.policy.predict(observation, state, episode_start, deterministic, action_masks=action_masks)
         if deterministic or self.exploration_rate <= 0:
             return actions, state
-        n_batch, vectorized = self.policy.batch_size_of(observation)  # type: ignore[arg-type]
+        # the greedy actions already have the batch shape: (n,) for a vectorized observation, () for one
+        vectorized = actions.ndim > 0
+        n_batch = actions.shape[0] if vectorized else 1
         explore = np.random.random_sample(n_batch) < self.exploration_rate
         if not explore.any():
             return actions, state

@@ -244,15 +244,6 @@ class OracleQPolicy(BasePolicy):
         # th.as_tensor shares the numpy memory on CPU: the networks never write into their inputs
         return {key: th.as_tensor(arr, device=self.device) for key, arr in arrays.items()}, bool(vectorized)
 
-    def batch_size_of(self, observation: dict[str, Any]) -> tuple[int, bool]:
-        """The number of observations in ``observation`` and whether it is vectorized."""
-        obs = self.acting_observation(observation)
-        key = next(iter(obs))
-        space = self.observation_space[key]  # type: ignore[index]
-        arr = np.asarray(obs[key])
-        vectorized = arr.shape != space.shape
-        return (arr.shape[0] if vectorized else 1), vectorized
-
     def set_training_mode(self, mode: bool) -> None:
         """
         Put the online network in training (``True``) or evaluation mode; the module walk is

@@ -74,7 +74,16 @@ class OfflineObjective:
     name: str = ""
 
     def check_model(self, model: OracleDQNBase) -> None:
-        """Raise a ``ValueError`` when the objective does not apply to ``model``."""
+        """
+        Raise a ``ValueError`` when the objective does not apply to ``model``: the objectives add
+        their terms to one Q-value per action, so a method with its own (distributional) value
+        loss, such as VLOGQRDQN's quantiles, is refused.
+        """
+        if type(model).value_loss is not OracleDQNBase.value_loss:
+            raise ValueError(
+                f"the offline {self.name} objective needs one Q-value per action; {type(model).__name__} regresses a "
+                "value distribution (its own value_loss). Train vlog, vlog-no-oracle, baseline, oracle, suphx or opd offline."
+            )
 
     def __call__(self, model: OracleDQNBase, data: OracleReplayBufferSamples) -> ObjectiveOutput:
         raise NotImplementedError
@@ -111,8 +120,8 @@ class CQLObjective(OfflineObjective):
     def __call__(self, model: OracleDQNBase, data: OracleReplayBufferSamples) -> ObjectiveOutput:
         terms = model.value_terms(data, with_target=True)
         assert terms.target is not None
+        q_loss = model.value_loss(terms, data)  # the method's own regression: mean_batch 0.5 * (Q[a] - y)^2
         q_taken = terms.q_values.gather(1, data.actions.long())
-        q_loss = 0.5 * (q_taken - terms.target).pow(2).mean()  # mean_batch 0.5 * (Q[a] - y)^2
         masks = _legal_masks(data, "the CQL logsumexp") if self.logsumexp_over == "legal" else None
         cql = cql_term(terms.q_values, data.actions, masks)
         loss = q_loss + terms.regularizer + self.alpha * cql  # J_VLOG + J_CQL (App. B.1.2)
@@ -147,6 +156,7 @@ class BCObjective(OfflineObjective):
     def check_model(self, model: OracleDQNBase) -> None:
         from sb3_vlog.opd import OPDDQN
 
+        super().check_model(model)
         if isinstance(model, OPDDQN):
             raise ValueError(
                 "behaviour cloning is not defined for the OPD-style method: with demonstrations as the teacher it is "

@@ -89,3 +89,14 @@ def test_objective_errors(selfplay: MahjongDataset, small: dict) -> None:
     with pytest.raises(ValueError, match="outside their legal mask"):
         CQLObjective(logsumexp_over="legal")(model, bad)
     BCObjective(logits_over="all")(model, bad)  # unmasked: any action is a class
+
+
+@pytest.mark.parametrize("objective", ["cql", "bc"])
+def test_distributional_models_are_refused_with_a_clear_error(objective: str) -> None:
+    from sb3_vlog import VLOGQRDQN
+    from sb3_vlog.envs.toy import OracleHintBandit
+    from sb3_vlog.offline.objectives import make_objective
+
+    model = VLOGQRDQN("MultiInputPolicy", OracleHintBandit(), policy_kwargs=dict(hidden_size=16, n_quantiles=4))
+    with pytest.raises(ValueError, match="needs one Q-value per action; VLOGQRDQN"):
+        make_objective(objective).check_model(model)

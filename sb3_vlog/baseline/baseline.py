@@ -8,7 +8,7 @@ import torch as th
 
 from sb3_vlog.baseline.policies import BaselinePolicy
 from sb3_vlog.common.base import OracleDQNBase, ValueTerms
-from sb3_vlog.common.buffers import OracleReplayBufferSamples
+from sb3_vlog.common.buffers import OracleReplayBufferSamples, next_action_masks_of
 from sb3_vlog.common.policies import DeterministicQNetwork, DeterministicQPolicy
 from sb3_vlog.common.td import double_dqn_target
 
@@ -51,7 +51,7 @@ class BaselineDQN(OracleDQNBase):
                     data.rewards,
                     data.dones,
                     self.gamma,
-                    data.next_action_masks,
+                    next_action_masks_of(data),  # None for SB3's own buffers
                 )
         q_values = self.q_net.q_values(data.observations, gates)
         return ValueTerms(q_values, target, th.zeros((), device=self.device), {})

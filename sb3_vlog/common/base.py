@@ -10,6 +10,9 @@ the TD target and a regularizer); the TD regression on top is the same for all, 
 
 from __future__ import annotations
 
+import io
+import json
+import pathlib
 from typing import Any, ClassVar, NamedTuple, TypeVar
 
 import numpy as np
@@ -17,14 +20,28 @@ import torch as th
 from gymnasium import spaces
 from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.save_util import json_to_data
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
 from stable_baselines3.dqn import DQN
 
-from sb3_vlog.common.buffers import NEXT_ACTION_MASK_KEY, MaskedDictReplayBuffer, OracleReplayBufferSamples
+from sb3_vlog.common.buffers import (
+    NEXT_ACTION_MASK_KEY,
+    MaskedDictReplayBuffer,
+    OracleReplayBufferSamples,
+    next_action_masks_of,
+)
 from sb3_vlog.common.compact_buffer import CompactDictReplayBuffer, compact_buffer_supported
+from sb3_vlog.common.guards import check_finite_logs, check_int, check_range
 from sb3_vlog.common.masking import check_action_masks, get_action_masks, is_masking_supported, sample_valid_actions
 from sb3_vlog.common.oracle import DEFAULT_ORACLE_KEYS, ObservationSplit, normalize_oracle_keys
 from sb3_vlog.common.policies import OracleQPolicy
+from sb3_vlog.common.save_util import (
+    SAVED_CLASS_KEY,
+    check_saved_class,
+    class_path,
+    policy_kwargs_differences,
+    read_saved_data,
+)
 from sb3_vlog.common.td import double_dqn_target
 
 SelfOracleDQNBase = TypeVar("SelfOracleDQNBase", bound="OracleDQNBase")
@@ -69,8 +86,13 @@ class OracleDQNBase(DQN):
     :param replay_buffer_class: replay buffer class; ``None`` picks
         :class:`~sb3_vlog.common.buffers.CompactDictReplayBuffer` (each observation stored once,
         binary keys bit-packed) where the space allows it, else
-        :class:`~sb3_vlog.common.buffers.MaskedDictReplayBuffer`; both store next-state action masks
+        :class:`~sb3_vlog.common.buffers.MaskedDictReplayBuffer`; both store next-state action masks.
+        SB3's own Dict buffers (``DictReplayBuffer``, ``HerReplayBuffer``) work too, with the
+        unmasked target; an env with action masks refuses them (they cannot store the next mask)
     :param replay_buffer_kwargs: keyword arguments of the replay buffer
+    :param optimize_memory_usage: SB3's memory-saving replay layout; only ``False`` is accepted
+        (SB3 offers it for non-Dict observations only; the default
+        :class:`~sb3_vlog.common.buffers.CompactDictReplayBuffer` already stores each observation once)
     :param target_update_interval: env steps between target-network updates (4,000 = 1,000 gradient steps)
     :param exploration_fraction: fraction of training over which epsilon goes from its initial to its final value
     :param exploration_initial_eps: initial epsilon (0.1: the paper's constant epsilon)
@@ -103,6 +125,7 @@ class OracleDQNBase(DQN):
         gradient_steps: int = 1,
         replay_buffer_class: type[ReplayBuffer] | None = None,
         replay_buffer_kwargs: dict[str, Any] | None = None,
+        optimize_memory_usage: bool = False,
         target_update_interval: int = 4_000,
         exploration_fraction: float = 0.1,
         exploration_initial_eps: float = 0.1,
@@ -117,7 +140,37 @@ class OracleDQNBase(DQN):
         device: th.device | str = "auto",
         _init_setup_model: bool = True,
     ) -> None:
+        owner = type(self).__name__
+        if optimize_memory_usage:
+            raise ValueError(
+                f"{owner}: optimize_memory_usage=True is not supported: SB3 offers it for non-Dict observations only "
+                "(ReplayBuffer), and oracle-guided observations are Dicts. The default replay buffer "
+                "(sb3_vlog.common.buffers.CompactDictReplayBuffer) already stores each observation once and "
+                "bit-packs binary keys; leave optimize_memory_usage=False."
+            )
+        if not callable(learning_rate):
+            check_range("learning_rate", learning_rate, 0.0, float("inf"), owner, low_open=True)
+        buffer_size = check_int("buffer_size", buffer_size, 1, owner)
+        learning_starts = check_int("learning_starts", learning_starts, 0, owner)
+        batch_size = check_int("batch_size", batch_size, 1, owner)
+        check_range("tau", tau, 0.0, 1.0, owner, low_open=True, hint="1 is the hard target copy of the paper.")
+        check_range("gamma", gamma, 0.0, 1.0, owner, hint="It is the discount factor.")
+        if isinstance(train_freq, tuple):
+            if len(train_freq) != 2 or train_freq[1] not in ("step", "episode"):
+                raise ValueError(f"{owner}: train_freq must be an int or (n, 'step' | 'episode'), got {train_freq!r}.")
+            train_freq = (check_int("train_freq[0]", train_freq[0], 1, owner), train_freq[1])
+        else:
+            train_freq = check_int("train_freq", train_freq, 1, owner)
+        gradient_steps = check_int("gradient_steps", gradient_steps, 1, owner, allowed=(-1,))
+        target_update_interval = check_int("target_update_interval", target_update_interval, 1, owner)
+        check_range("exploration_fraction", exploration_fraction, 0.0, 1.0, owner)
+        check_range("exploration_initial_eps", exploration_initial_eps, 0.0, 1.0, owner, hint="It is a probability.")
+        check_range("exploration_final_eps", exploration_final_eps, 0.0, 1.0, owner, hint="It is a probability.")
+        if max_grad_norm is not None:
+            check_range("max_grad_norm", max_grad_norm, 0.0, float("inf"), owner, low_open=True, hint="None clips nothing.")
+        stats_window_size = check_int("stats_window_size", stats_window_size, 1, owner)
         self.oracle_keys = normalize_oracle_keys(oracle_keys)
+        setattr(self, SAVED_CLASS_KEY, class_path(type(self)))  # saved: load() refuses a file of another class
         policy_kwargs = dict(policy_kwargs or {})
         if "oracle_keys" in policy_kwargs and normalize_oracle_keys(policy_kwargs["oracle_keys"]) != self.oracle_keys:
             raise ValueError(
@@ -305,7 +358,8 @@ class OracleDQNBase(DQN):
         :param next_q_target: the target network's values at the next state
         :param data: the minibatch (rewards, dones, next-state masks)
         """
-        return double_dqn_target(next_q_online, next_q_target, data.rewards, data.dones, self.gamma, data.next_action_masks)
+        masks = next_action_masks_of(data)  # None for SB3's own buffers (DictReplayBuffer, HerReplayBuffer)
+        return double_dqn_target(next_q_online, next_q_target, data.rewards, data.dones, self.gamma, masks)
 
     def value_loss(self, terms: ValueTerms, data: OracleReplayBufferSamples) -> th.Tensor:
         """
@@ -355,9 +409,13 @@ class OracleDQNBase(DQN):
         """
         Log the mean of each list of scalar tensors under ``train/<name>`` (one device sync) and
         keep them in :attr:`last_train_stats`.
+
+        :raises FloatingPointError: when a mean is NaN or infinite (the loss, the KL, beta, ...): the
+            message names the first gradient step where a term went non-finite, and the terms
         """
         names = list(values)
         means = th.stack([th.stack(values[n]).mean() for n in names]).cpu().numpy()
+        check_finite_logs(values, means, type(self).__name__, self._n_updates, env_step=self.num_timesteps)
         self.last_train_stats = {name: float(mean) for name, mean in zip(names, means, strict=True)}
         for name, mean in self.last_train_stats.items():
             self.logger.record(f"train/{name}", mean)
@@ -371,6 +429,14 @@ class OracleDQNBase(DQN):
         reset_num_timesteps: bool = True,
         progress_bar: bool = False,
     ) -> SelfOracleDQNBase:
+        """
+        Train for ``total_timesteps`` env steps (SB3's ``learn``).
+
+        :raises FloatingPointError: when a training term (loss, KL, beta, ...) becomes NaN or
+            infinite; it is checked on the means logged after every ``train()`` call, with no
+            extra device synchronisation
+        """
+        check_int("total_timesteps", total_timesteps, 0, type(self).__name__)
         return super().learn(
             total_timesteps=total_timesteps,
             callback=callback,
@@ -382,3 +448,68 @@ class OracleDQNBase(DQN):
 
     def _excluded_save_params(self) -> list[str]:
         return [*super()._excluded_save_params(), "_last_action_masks", "split"]
+
+    @classmethod
+    def _expected_policy_module(cls) -> str | None:
+        policy = cls.policy_aliases.get("MultiInputPolicy")
+        return policy.__module__ if policy is not None else None
+
+    @classmethod
+    def load(  # type: ignore[override]
+        cls: type[SelfOracleDQNBase],
+        path: str | pathlib.Path | io.BufferedIOBase,
+        env: GymEnv | None = None,
+        device: th.device | str = "auto",
+        custom_objects: dict[str, Any] | None = None,
+        print_system_info: bool = False,
+        force_reset: bool = True,
+        **kwargs: Any,
+    ) -> SelfOracleDQNBase:
+        """
+        Load a model saved by this class (SB3's ``load``).
+
+        Unlike SB3's ``load``, it first checks which class saved the file and refuses a file saved
+        by another class (another sb3_vlog method, or SB3's DQN), naming both. ``policy_kwargs``, when
+        given, are compared with the stored ones after adding the stored ``oracle_keys`` (and with
+        tuples equal to lists), so the constructor's ``policy_kwargs`` are accepted.
+
+        .. warning::
+
+            A saved model holds cloudpickled entries that run code when loaded (as in SB3): load
+            only files you trust.
+
+        :param path: the saved zip, or an open binary file
+        :param env: the env to run the loaded model on (``None``: to act only)
+        :param device: torch device
+        :param custom_objects: objects to use instead of the stored ones (SB3's)
+        :param print_system_info: print the system info of the save and of this machine
+        :param force_reset: reset the env before training goes on
+        :param kwargs: attributes to change when loading (SB3's)
+        :raises ValueError: for a file saved by another class, or ``policy_kwargs`` that differ from the stored ones
+        """
+        data = read_saved_data(path)
+        if data is not None:
+            name = getattr(path, "name", path) if isinstance(path, io.IOBase) else str(path)
+            check_saved_class(cls, data, str(name), cls._expected_policy_module())
+            if kwargs.get("policy_kwargs") is not None and "policy_kwargs" in data:
+                stored = json_to_data(json.dumps({"policy_kwargs": data["policy_kwargs"]}), custom_objects)["policy_kwargs"]
+                stored = {k: v for k, v in dict(stored).items() if k != "device"}  # as SB3, which drops it
+                given = dict(kwargs["policy_kwargs"])
+                if "oracle_keys" not in given and "oracle_keys" in stored:
+                    given["oracle_keys"] = stored["oracle_keys"]  # set by the algorithm, not by the user
+                diff = policy_kwargs_differences(given, stored)
+                if diff:
+                    raise ValueError(
+                        f"{name}: the given policy_kwargs differ from the stored ones ({'; '.join(diff)}). load() rebuilds "
+                        "the saved networks: leave policy_kwargs out, or give those the model was built with."
+                    )
+                del kwargs["policy_kwargs"]  # equal: the stored ones are used
+        return super().load(
+            path,
+            env=env,
+            device=device,
+            custom_objects=custom_objects,
+            print_system_info=print_system_info,
+            force_reset=force_reset,
+            **kwargs,
+        )

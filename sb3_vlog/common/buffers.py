@@ -36,6 +36,18 @@ class OracleReplayBufferSamples(NamedTuple):
     next_action_masks: th.Tensor | None = None
 
 
+def next_action_masks_of(data: Any) -> th.Tensor | None:
+    """
+    The next-state action masks of a minibatch, or ``None`` when it carries none.
+
+    SB3's own buffers (``DictReplayBuffer``, ``HerReplayBuffer``) return samples without the
+    ``next_action_masks`` field; they train on the plain, unmasked target.
+
+    :param data: a minibatch (:class:`OracleReplayBufferSamples` or SB3's ``DictReplayBufferSamples``)
+    """
+    return getattr(data, "next_action_masks", None)
+
+
 def n_actions_of(action_space: spaces.Space) -> int:
     """The number of discrete actions, with a clear error for other spaces."""
     if not isinstance(action_space, spaces.Discrete):
@@ -168,5 +180,6 @@ __all__ = [
     "compact_buffer_supported",
     "is_binary_space",
     "n_actions_of",
+    "next_action_masks_of",
     "next_masks_from_infos",
 ]

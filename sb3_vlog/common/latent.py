@@ -15,6 +15,13 @@ from torch import nn
 LOG_SIGMA_OFFSET = -1.0
 """Constant added to the log-sigma head, so that sigma starts near e^-1 (the authors' code)."""
 
+LOG_SIGMA_MIN = -20.0
+"""Lower bound of log-sigma (SB3's SAC bounds its log-std the same way)."""
+
+LOG_SIGMA_MAX = 2.0
+"""Upper bound of log-sigma (as SB3's SAC). Inside the bounds the head is the authors' (unclamped);
+the bounds only act on inputs far from unit scale, where the KL would otherwise overflow."""
+
 
 class DiagGaussian(NamedTuple):
     """A batch of diagonal Gaussians given by mean and log standard deviation."""
@@ -29,7 +36,11 @@ class DiagGaussian(NamedTuple):
 
 class GaussianLatentHead(nn.Module):
     """
-    ``features -> Linear(hidden) + ReLU -> (mu = Linear(hidden, d_z), log_sigma = Linear(hidden, d_z) - 1)``.
+    ``features -> Linear(hidden) + ReLU -> (mu = Linear(hidden, d_z), log_sigma = Linear(hidden, d_z) - 1)``,
+    log_sigma clamped to [:data:`LOG_SIGMA_MIN`, :data:`LOG_SIGMA_MAX`] = [-20, 2]. The authors do not
+    clamp; at the paper's input scales log_sigma stays well inside the bounds, so the clamp changes
+    nothing there, while an input far from unit scale (e.g. raw values up to 255) no longer makes
+    ``exp(log_sigma)`` and the KL overflow to infinity.
 
     :param features_dim: size of the encoder's output
     :param hidden_size: the hidden layer size
@@ -44,7 +55,7 @@ class GaussianLatentHead(nn.Module):
 
     def forward(self, features: th.Tensor) -> DiagGaussian:
         h = self.hidden(features)
-        return DiagGaussian(self.mu(h), self.log_sigma(h) + LOG_SIGMA_OFFSET)
+        return DiagGaussian(self.mu(h), (self.log_sigma(h) + LOG_SIGMA_OFFSET).clamp(LOG_SIGMA_MIN, LOG_SIGMA_MAX))
 
 
 class DeterministicLatentHead(nn.Module):
@@ -91,10 +102,10 @@ class AdaptiveBeta(nn.Module):
 
     def __init__(self, beta_init: float = 1e-5, target_kl: float | None = 50.0, learning_rate: float = 1e-4) -> None:
         super().__init__()
-        if not beta_init > 0:
-            raise ValueError(f"beta_init must be > 0 (beta = exp(log_beta)), got {beta_init}.")
-        if target_kl is not None and not target_kl > 0:
-            raise ValueError(f"target_kl must be > 0 or None (fixed beta), got {target_kl}.")
+        if not (beta_init > 0 and math.isfinite(beta_init)):
+            raise ValueError(f"beta_init must be finite and > 0 (beta = exp(log_beta)), got {beta_init}.")
+        if target_kl is not None and not (target_kl > 0 and math.isfinite(target_kl)):
+            raise ValueError(f"target_kl must be finite and > 0, or None (fixed beta), got {target_kl}.")
         self.target_kl = target_kl
         self.log_beta = nn.Parameter(th.tensor(math.log(beta_init), dtype=th.float32), requires_grad=target_kl is not None)
         self.optimizer: th.optim.Optimizer | None = (

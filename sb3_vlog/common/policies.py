@@ -8,6 +8,7 @@ online and target Q networks (``q_net`` / ``q_net_target``, as SB3's ``DQNPolicy
 
 from __future__ import annotations
 
+import warnings
 from abc import abstractmethod
 from typing import Any
 
@@ -15,6 +16,7 @@ import numpy as np
 import torch as th
 from gymnasium import spaces
 from stable_baselines3.common.policies import BaseModel, BasePolicy
+from stable_baselines3.common.preprocessing import is_image_space
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor, CombinedExtractor
 from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
 from torch import nn
@@ -24,18 +26,144 @@ from sb3_vlog.common.masking import apply_action_mask, check_action_masks
 from sb3_vlog.common.oracle import DEFAULT_ORACLE_KEYS, ObservationSplit
 from sb3_vlog.common.torch_layers import DuelingDecoder
 
+GYM_API_HINT = (
+    "You have passed a tuple to predict() instead of a Dict observation. You are probably mixing the Gym API with "
+    "SB3's VecEnv API: `obs, info = env.reset()` (Gym) vs `obs = vec_env.reset()` (SB3 VecEnv). See "
+    "https://github.com/DLR-RM/stable-baselines3/issues/1694 and "
+    "https://stable-baselines3.readthedocs.io/en/master/guide/vec_envs.html#vecenv-api-vs-gym-api"
+)
+"""SB3's message for ``predict((obs, info))``."""
+
+
+def check_dict_observation(observation: Any, owner: str, keys: tuple[str, ...]) -> None:
+    """
+    :raises ValueError: with SB3's "mixing Gym API" hint for an ``(obs, info)`` tuple, or naming
+        the needed keys for anything else that is not a Dict
+    """
+    if isinstance(observation, tuple) and len(observation) == 2 and isinstance(observation[1], dict):
+        raise ValueError(GYM_API_HINT)
+    if not isinstance(observation, dict):
+        raise ValueError(f"{owner}.predict needs a Dict observation with keys {list(keys)}, got {type(observation).__name__}.")
+
+
+INPUT_SCALE_LIMIT = 100.0
+"""Box keys whose finite bounds exceed this in absolute value (after SB3's image scaling) get a warning."""
+
+
+def warn_input_scale(observation_space: spaces.Dict, owner: str, normalize_images: bool = True) -> list[str]:
+    """
+    Warn about observation keys far from unit scale: a ``Box`` with finite bounds beyond
+    :data:`INPUT_SCALE_LIMIT` that SB3's preprocessing does not rescale (images are divided by 255
+    when ``normalize_images``). Unbounded keys cannot be judged and are not reported.
+
+    :param observation_space: the Dict observation space
+    :param owner: the policy's name (for the message)
+    :param normalize_images: whether image keys are divided by 255
+    :return: the keys warned about
+    """
+    keys = []
+    for key, space in observation_space.spaces.items():
+        if not isinstance(space, spaces.Box) or (normalize_images and is_image_space(space, check_channels=False)):
+            continue
+        bounds = np.concatenate([np.ravel(space.low), np.ravel(space.high)]).astype(np.float64)
+        finite = bounds[np.isfinite(bounds)]
+        if finite.size and float(np.abs(finite).max()) > INPUT_SCALE_LIMIT:
+            keys.append(key)
+    if keys:
+        warnings.warn(
+            f"{owner}: observation key(s) {keys} have bounds beyond +-{INPUT_SCALE_LIMIT:g} and are fed to the networks "
+            "unscaled. VLOG's Gaussian latent expects inputs of about unit scale (log-sigma is bounded to [-20, 2], so "
+            "training stays finite, but it learns slowly); scale them to about [-1, 1] or [0, 1] (e.g. divide by the "
+            "space bounds in a wrapper, or use VecNormalize).",
+            stacklevel=3,
+        )
+    return keys
+
 
 class OracleQNetwork(BaseModel):
     """
     One set of weights (online or target) of an oracle-guided Q network.
 
     Subclasses implement :meth:`acting_q_values`, the Q-values used to act from the observation
-    keys the policy acts on.
+    keys the policy acts on, and :attr:`acting_input_keys`, the keys these read.
+
+    Differences from SB3's DQN ``q_net``: :meth:`predict` works the same way (greedy actions,
+    plus action masks), but a network is one part of its policy (its encoders and decoder are
+    built from the policy's arguments), so it cannot be saved or loaded alone: :meth:`save` and
+    :meth:`load` raise and say to save the policy or the model instead.
     """
 
     @abstractmethod
     def acting_q_values(self, obs: PyTorchObs, deterministic: bool = True) -> th.Tensor:
         """Q-values (batch, n_actions) for acting."""
+
+    @property
+    def acting_input_keys(self) -> tuple[str, ...]:
+        """The observation keys :meth:`acting_q_values` reads (a subclass names them to get :meth:`predict`)."""
+        raise NotImplementedError(f"{type(self).__name__} does not say which keys it acts on (acting_input_keys).")
+
+    def predict(
+        self,
+        observation: dict[str, np.ndarray],
+        state: tuple[np.ndarray, ...] | None = None,
+        episode_start: np.ndarray | None = None,
+        deterministic: bool = True,
+        action_masks: np.ndarray | None = None,
+    ) -> tuple[np.ndarray, tuple[np.ndarray, ...] | None]:
+        """
+        Greedy action(s) of this set of weights, as SB3's ``model.q_net.predict`` (no epsilon).
+
+        :param observation: a single or vectorized Dict observation; keys beyond
+            :attr:`acting_input_keys` (e.g. the oracle) are ignored
+        :param state: unused, returned as is
+        :param episode_start: unused
+        :param deterministic: VLOG: act on the prior mean (see ``deterministic_latent``) rather than a sample
+        :param action_masks: valid actions, (n_actions,) or (n_envs, n_actions)
+        :return: the action(s) and ``state``
+        """
+        keys = self.acting_input_keys
+        check_dict_observation(observation, type(self).__name__, keys)
+        missing = [k for k in keys if k not in observation]
+        if missing:
+            raise ValueError(f"{type(self).__name__}.predict needs the keys {list(keys)}, the observation lacks {missing}.")
+        self.set_training_mode(False)
+        obs_tensor, vectorized = self.obs_to_tensor({k: observation[k] for k in keys})  # type: ignore[arg-type]
+        assert isinstance(obs_tensor, dict)
+        n_batch = next(iter(obs_tensor.values())).shape[0]
+        masks = None
+        if action_masks is not None:
+            assert isinstance(self.action_space, spaces.Discrete)
+            masks = th.as_tensor(check_action_masks(action_masks, n_batch, int(self.action_space.n)), device=self.device)
+        with th.no_grad():
+            actions = apply_action_mask(self.acting_q_values(obs_tensor, deterministic), masks).argmax(dim=1)
+        out = actions.cpu().numpy()
+        return (out if vectorized else out.squeeze(axis=0)), state
+
+    def save(self, path: str) -> None:
+        """
+        Not available: unlike SB3's DQN ``q_net``, this network is one part of its policy and cannot
+        be rebuilt alone. Save the policy (``model.policy.save(path)``, loaded with the policy class's
+        ``load``) or the model (``model.save(path)``).
+
+        :raises NotImplementedError: always
+        """
+        raise NotImplementedError(
+            f"{type(self).__name__}.save: a q_net is one part of its policy (its encoders and decoder are built from the "
+            "policy's arguments) and cannot be rebuilt from its file alone. Save the policy (model.policy.save(path), "
+            "then PolicyClass.load(path)) or the whole model (model.save(path), then AlgorithmClass.load(path))."
+        )
+
+    @classmethod
+    def load(cls, path: Any, device: th.device | str = "auto") -> BaseModel:  # type: ignore[override]
+        """
+        Not available, see :meth:`save`.
+
+        :raises NotImplementedError: always
+        """
+        raise NotImplementedError(
+            f"{cls.__name__}.load: a q_net cannot be loaded alone; load the policy (PolicyClass.load(path)) or the model "
+            "(AlgorithmClass.load(path)) and use its q_net."
+        )
 
     def encode(self, obs: PyTorchObs, keys: tuple[str, ...], encoder: BaseFeaturesExtractor) -> th.Tensor:
         """Preprocess the ``keys`` of ``obs`` (SB3's ``preprocess_obs``) and run ``encoder`` on them."""
@@ -172,11 +300,7 @@ class OracleQPolicy(BasePolicy):
 
         :raises ValueError: if the observation is not a Dict or lacks a needed key
         """
-        if not isinstance(observation, dict):
-            raise ValueError(
-                f"{type(self).__name__}.predict needs a Dict observation with keys {list(self.acting_keys)}, "
-                f"got {type(observation).__name__}."
-            )
+        check_dict_observation(observation, type(self).__name__, self.acting_keys)
         return self.split.select(observation, self.acting_keys)
 
     def predict(  # type: ignore[override]
@@ -329,6 +453,11 @@ class DeterministicQNetwork(OracleQNetwork):
     @staticmethod
     def _batch_of(obs: dict[str, th.Tensor]) -> int:
         return next(iter(obs.values())).shape[0]
+
+    @property
+    def acting_input_keys(self) -> tuple[str, ...]:
+        """The keys read when acting: the input keys, except gated ones (zeros in their place)."""
+        return tuple(k for k in self.input_keys if k not in self.gated_keys)
 
     def acting_q_values(self, obs: PyTorchObs, deterministic: bool = True) -> th.Tensor:
         return self.q_values(obs)

@@ -34,6 +34,7 @@ from tqdm import tqdm
 
 from sb3_vlog.common.base import OracleDQNBase
 from sb3_vlog.common.buffers import OracleReplayBufferSamples
+from sb3_vlog.common.guards import check_finite_logs
 from sb3_vlog.mahjong.dataset import MahjongDataset
 from sb3_vlog.offline.accuracy import AccuracyReport, evaluate_accuracy
 from sb3_vlog.offline.objectives import OfflineObjective, make_objective
@@ -172,6 +173,8 @@ class OfflineTrainer:
         final model and summary when the trainer has an ``out_dir``.
 
         :param n_steps: gradient steps (the paper: 2M)
+        :raises FloatingPointError: when a logged term (loss, KL, beta, ...) is NaN or infinite; it is
+            checked on the means of each ``log_interval``, with no extra device synchronisation
         """
         if n_steps < 1:
             raise ValueError(f"n_steps must be >= 1, got {n_steps}.")
@@ -214,6 +217,8 @@ class OfflineTrainer:
     def _dump(self, logs: dict[str, list[th.Tensor]], bar: tqdm) -> dict[str, float]:
         names = list(logs)
         means = th.stack([th.stack(logs[n]).float().mean() for n in names]).cpu().numpy()
+        # a NaN/inf loss, KL or beta (e.g. NaN rewards in the dataset) stops the run, naming the step and the term
+        check_finite_logs(logs, means, type(self.model).__name__, self.model._n_updates)
         stats = {name: float(m) for name, m in zip(names, means, strict=True)}
         for name, value in stats.items():
             self.logger.record(f"train/{name}", value)

@@ -12,6 +12,7 @@ from sb3_vlog.baseline.baseline import BaselineDQN
 from sb3_vlog.baseline.policies import BaselinePolicy
 from sb3_vlog.common.base import ValueTerms
 from sb3_vlog.common.buffers import OracleReplayBufferSamples
+from sb3_vlog.common.guards import check_range
 from sb3_vlog.common.policies import DeterministicQNetwork
 from sb3_vlog.oracle_dqn import OracleDQN
 
@@ -47,8 +48,7 @@ class OPDDQN(BaselineDQN):
         _init_setup_model: bool = True,
         **kwargs: Any,
     ) -> None:
-        if mu < 0:
-            raise ValueError(f"mu must be >= 0, got {mu}.")
+        check_range("mu", mu, 0.0, float("inf"), type(self).__name__, hint="It is the weight of the distillation term.")
         self.mu = mu
         self.teacher_path: str | None = None
         self.teacher_net: DeterministicQNetwork | None = None

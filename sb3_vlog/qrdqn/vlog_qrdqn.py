@@ -8,7 +8,7 @@ import torch as th
 from sb3_contrib.common.utils import quantile_huber_loss
 
 from sb3_vlog.common.base import ValueTerms
-from sb3_vlog.common.buffers import OracleReplayBufferSamples
+from sb3_vlog.common.buffers import OracleReplayBufferSamples, next_action_masks_of
 from sb3_vlog.common.masking import apply_action_mask
 from sb3_vlog.qrdqn.policies import MultiInputPolicy, VLOGQRPolicy, VLOGQuantileNetwork
 from sb3_vlog.vlog.vlog import VLOGDQN
@@ -81,7 +81,7 @@ class VLOGQRDQN(VLOGDQN):
     def td_target(self, next_q_online: th.Tensor, next_q_target: th.Tensor, data: OracleReplayBufferSamples) -> th.Tensor:
         """The target quantiles (batch, n_quantiles), see :func:`quantile_double_dqn_target`."""
         return quantile_double_dqn_target(
-            next_q_online, next_q_target, data.rewards, data.dones, self.gamma, data.next_action_masks
+            next_q_online, next_q_target, data.rewards, data.dones, self.gamma, next_action_masks_of(data)
         )
 
     def value_loss(self, terms: ValueTerms, data: OracleReplayBufferSamples) -> th.Tensor:

@@ -12,7 +12,7 @@ from torch import nn
 
 from sb3_vlog.common.latent import DiagGaussian, GaussianLatentHead
 from sb3_vlog.common.oracle import DEFAULT_ORACLE_KEYS
-from sb3_vlog.common.policies import OracleQNetwork, OracleQPolicy
+from sb3_vlog.common.policies import OracleQNetwork, OracleQPolicy, warn_input_scale
 from sb3_vlog.common.torch_layers import DuelingDecoder
 
 PosteriorInput = Literal["oracle", "executor"]
@@ -63,6 +63,11 @@ class VLOGQNetwork(OracleQNetwork):
         self.posterior_head = GaussianLatentHead(posterior_encoder.features_dim, hidden_size, latent_dim)
         self.decoder = decoder
         self.deterministic_latent = deterministic_latent
+
+    @property
+    def acting_input_keys(self) -> tuple[str, ...]:
+        """The keys read when acting: the prior's (executor) keys."""
+        return self.prior_keys
 
     def prior(self, obs: PyTorchObs) -> DiagGaussian:
         """p(z | x) from the executor keys of ``obs``."""
@@ -145,6 +150,8 @@ class VLOGPolicy(OracleQPolicy):
         self.deterministic_latent = deterministic_latent
         self.posterior_features_extractor_class = posterior_features_extractor_class
         self.posterior_features_extractor_kwargs = posterior_features_extractor_kwargs
+        if isinstance(observation_space, spaces.Dict):
+            warn_input_scale(observation_space, type(self).__name__, normalize_images)
         super().__init__(
             observation_space,
             action_space,

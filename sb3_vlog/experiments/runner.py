@@ -13,23 +13,31 @@ A run directory holds::
 from __future__ import annotations
 
 import json
-import tempfile
 import time
 from collections.abc import Sequence
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
-from sb3_contrib.common.maskable.callbacks import MaskableEvalCallback
 from stable_baselines3.common.base_class import BaseAlgorithm
-from stable_baselines3.common.callbacks import BaseCallback, CallbackList, EvalCallback
+from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from stable_baselines3.common.monitor import Monitor
+from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.vec_env import DummyVecEnv
 
-from sb3_vlog.common.masking import is_masking_supported
 from sb3_vlog.experiments.algos import env_defaults, get_method, merge
+from sb3_vlog.experiments.checkpoint import (
+    CHECKPOINT_DIR,
+    RunCheckpoint,
+    load_checkpoint_state,
+    restore_env_state,
+    set_rng_state,
+    truncate_monitor_csv,
+)
+from sb3_vlog.experiments.evaluation import PaperEvalCallback, make_eval_vec_env, paper_eval_freq
+from sb3_vlog.experiments.train_log import TrainStatsLog
 
 
 @dataclass
@@ -50,6 +58,9 @@ class ExperimentResult:
     :param final_kl: the last logged KL (VLOG methods), else None
     :param wall_time_s: seconds the run took
     :param out_dir: where the run was written (None: nothing written)
+    :param eps_success_rates: success rate of the epsilon-greedy evaluation episodes
+    :param eval_wall_time_s: seconds spent in evaluations
+    :param completed: whether the run reached its budget (False: stopped early, e.g. by a callback)
     """
 
     env_id: str
@@ -65,19 +76,31 @@ class ExperimentResult:
     final_kl: float | None
     wall_time_s: float
     out_dir: str | None
+    eps_success_rates: list[float] = field(default_factory=list)
+    eval_wall_time_s: float = 0.0
+    completed: bool = True
 
 
 def default_eval_freq(steps: int) -> int:
-    """The paper's ``max(T / 200, 5000)`` env steps, but at least 10 evaluations in a short run."""
+    """A study's evaluation interval: the paper's ``max(T / 200, 5000)``, but at least 10 evaluations in a short run."""
     return max(1, min(max(steps // 200, 5000), steps // 10))
 
 
-def make_env(env_id: str, env_kwargs: dict[str, Any] | None = None, monitor_path: str | None = None) -> gym.Env:
-    """``gymnasium.make`` after registering sb3_vlog's envs, wrapped in SB3's Monitor."""
+def make_env(
+    env_id: str,
+    env_kwargs: dict[str, Any] | None = None,
+    monitor_path: str | None = None,
+    override_existing: bool = True,
+) -> Monitor:
+    """
+    ``gymnasium.make`` after registering sb3_vlog's envs, wrapped in SB3's Monitor.
+
+    :param override_existing: start ``monitor_path`` afresh (``False``: append, for a resumed run)
+    """
     if env_id.startswith("sb3_vlog/"):
         import sb3_vlog.envs  # noqa: F401  (registers the ids)
     env = gym.make(env_id, **(env_kwargs or {}))
-    return Monitor(env, filename=monitor_path, info_keywords=())
+    return Monitor(env, filename=monitor_path, info_keywords=(), override_existing=override_existing)
 
 
 def build_model(
@@ -136,61 +159,123 @@ def run_experiment(
     verbose: int = 0,
     device: str = "auto",
     callbacks: Sequence[BaseCallback] = (),
+    evaluate: bool = True,
+    checkpoint_freq: int | None = None,
+    resume: bool = False,
 ) -> ExperimentResult:
     """
-    Train ``algo`` on ``env_id`` for ``steps`` env steps with periodic greedy evaluations.
+    Train ``algo`` on ``env_id`` for ``steps`` env steps with the paper's evaluation protocol.
+
+    The replay buffer holds the whole run (``buffer_size = steps``) unless ``hyperparams`` sets it.
 
     :param env_id: a Gymnasium id (``sb3_vlog/...`` ids are registered automatically)
     :param algo: a method name (see ``sb3_vlog.experiments.algos.METHODS``)
-    :param seed: seed of the model and the envs (the evaluation env gets ``seed + 10_000``)
+    :param seed: seed of the model and the envs (the evaluation envs get ``seed + 10_000 + ...``)
     :param steps: the training budget in env steps
     :param out_dir: where to write the run (see the module docstring); ``None`` writes nothing
     :param hyperparams: overrides of the algorithm's arguments (``policy_kwargs`` merged key by key)
     :param env_kwargs: keyword arguments of ``gymnasium.make``
     :param teacher: path of a trained OracleDQN (the opd method)
-    :param eval_freq: env steps between evaluations (default :func:`default_eval_freq`)
-    :param n_eval_episodes: greedy episodes per evaluation (10 as in the paper)
+    :param eval_freq: env steps between evaluations (default: the paper's ``max(steps / 200, 5000)``);
+        one more evaluation runs at the end of training
+    :param n_eval_episodes: greedy episodes per evaluation, and as many epsilon-greedy ones (10 as
+        in the paper), run side by side on a VecEnv of that many envs
     :param progress_bar: show SB3's progress bar
     :param verbose: SB3 verbosity
     :param device: torch device
     :param callbacks: more callbacks (e.g. a study's pruning callback)
+    :param evaluate: run the evaluations (a study that evaluates with its own callback turns them off)
+    :param checkpoint_freq: env steps between checkpoints (needs ``out_dir``; default: every
+        evaluation interval when ``out_dir`` is given); ``0`` writes none
+    :param resume: continue the run in ``out_dir`` from its checkpoint (see
+        :func:`resume_experiment`)
     :return: the run's summary
     """
     start = time.perf_counter()
+    if steps < 1:
+        raise ValueError(f"steps must be >= 1 env step, got {steps}.")
     out = Path(out_dir) if out_dir is not None else None
+    if resume and out is None:
+        raise ValueError("resume=True needs the run's out_dir.")
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
-    env = make_env(env_id, env_kwargs, str(out / "monitor.csv") if out is not None else None)
-    env.reset(seed=seed)
-    eval_env = DummyVecEnv([lambda: make_env(env_id, env_kwargs)])
-    eval_env.seed(seed + 10_000)
-    model = build_model(
-        env_id, algo, env, seed, hyperparams, teacher, str(out / "tb") if out is not None else None, verbose, device
-    )
-    if out is not None:
+    hyperparams = dict(hyperparams or {})
+    off_policy = issubclass(get_method(algo).algo_class, OffPolicyAlgorithm)
+    if off_policy:
+        hyperparams.setdefault("buffer_size", steps)  # the paper's replay holds the whole run
+    freq = eval_freq or paper_eval_freq(steps)
+    if checkpoint_freq is None:
+        checkpoint_freq = freq if out is not None and off_policy else 0
+    if checkpoint_freq and out is None:
+        raise ValueError("checkpoints need an out_dir.")
+    if checkpoint_freq and not off_policy:
+        raise ValueError(f"checkpoints (and --resume) are for the off-policy methods; {algo!r} is not one.")
+    checkpoint_state = load_checkpoint_state(out) if resume and out is not None else None
+
+    monitor_path = str(out / "monitor.csv") if out is not None else None
+    if checkpoint_state is not None and monitor_path is not None:
+        truncate_monitor_csv(monitor_path, checkpoint_state["monitor_rows"])
+    env = make_env(env_id, env_kwargs, monitor_path, override_existing=checkpoint_state is None)
+    train_env = DummyVecEnv([lambda: env])
+    if checkpoint_state is None:
+        train_env.seed(seed)
+    eval_env = make_eval_vec_env(lambda: make_env(env_id, env_kwargs), n_eval_episodes)
+    tb = str(out / "tb") if out is not None else None
+    if checkpoint_state is None:
+        model = build_model(env_id, algo, train_env, seed, hyperparams, teacher, tb, verbose, device)
+    else:
+        assert out is not None
+        model = get_method(algo).algo_class.load(
+            out / CHECKPOINT_DIR / "model.zip", env=train_env, device=device, force_reset=False
+        )
+        if not isinstance(model, OffPolicyAlgorithm):
+            raise ValueError(f"resuming needs an off-policy method with a replay buffer; {algo!r} is not one.")
+        model.load_replay_buffer(out / CHECKPOINT_DIR / "replay_buffer.pkl")
+        restore_env_state(env, checkpoint_state)
+        set_rng_state(model, checkpoint_state["rng"])
+    if out is not None and checkpoint_state is None:
         config = dict(
-            env_id=env_id, algo=algo, seed=seed, steps=steps, hyperparams=hyperparams or {}, env_kwargs=env_kwargs or {}
+            env_id=env_id,
+            algo=algo,
+            seed=seed,
+            steps=steps,
+            hyperparams=hyperparams,
+            env_kwargs=env_kwargs or {},
+            teacher=teacher,
+            eval_freq=freq,
+            n_eval_episodes=n_eval_episodes,
+            checkpoint_freq=checkpoint_freq,
         )
         (out / "config.json").write_text(json.dumps(_jsonable(config), indent=2))
 
-    freq = eval_freq or default_eval_freq(steps)
-    eval_cls = MaskableEvalCallback if is_masking_supported(eval_env) else EvalCallback
-    # EvalCallback keeps its evaluations only when it has a log_path: without out_dir, a temporary one
-    with tempfile.TemporaryDirectory() as scratch:
-        evaluation = eval_cls(
-            eval_env,
-            eval_freq=freq,
-            n_eval_episodes=n_eval_episodes,
-            log_path=str(out) if out is not None else scratch,
-            deterministic=True,
-            verbose=0,
+    evaluation = PaperEvalCallback(eval_env, freq, seed=seed + 10_000, log_path=out, total_timesteps=steps)
+    run_callbacks: list[BaseCallback] = [evaluation] if evaluate else []
+    stats = TrainStatsLog(out / "train_stats.csv", every=max(1, min(freq, 10_000))) if out is not None else None
+    if stats is not None:
+        run_callbacks.append(stats)
+    checkpoint = RunCheckpoint(out, checkpoint_freq, evaluation) if checkpoint_freq and out is not None else None
+    if checkpoint is not None:
+        run_callbacks.append(checkpoint)
+    if checkpoint_state is not None:
+        evaluation.load_state(checkpoint_state["evaluation"])
+        if checkpoint is not None:
+            checkpoint.next_checkpoint = checkpoint_state["next_checkpoint"]
+        if stats is not None:
+            stats.resume_at(model.num_timesteps)
+    remaining = steps - model.num_timesteps
+    if remaining > 0:
+        model.learn(
+            remaining,
+            callback=CallbackList([*run_callbacks, *callbacks]),
+            progress_bar=progress_bar,
+            tb_log_name=algo,
+            reset_num_timesteps=checkpoint_state is None,
         )
-        model.learn(steps, callback=CallbackList([evaluation, *callbacks]), progress_bar=progress_bar, tb_log_name=algo)
 
-    timesteps = [int(t) for t in evaluation.evaluations_timesteps]
-    returns = [float(np.mean(r)) for r in evaluation.evaluations_results]
-    successes = [float(np.mean(s)) for s in evaluation.evaluations_successes]
-    stats = getattr(model, "last_train_stats", {})
+    timesteps = [int(t) for t in evaluation.history["timesteps"]]
+    returns = evaluation.mean_curve("results")
+    successes = evaluation.mean_curve("successes")
+    train_stats = getattr(model, "last_train_stats", {})
     result = ExperimentResult(
         env_id=env_id,
         algo=algo,
@@ -202,13 +287,56 @@ def run_experiment(
         final_return=returns[-1] if returns else float("nan"),
         auc_return=float(np.mean(returns)) if returns else float("nan"),
         final_beta=float(model.beta) if hasattr(model, "beta") else None,
-        final_kl=float(stats["kl"]) if "kl" in stats else None,
+        final_kl=float(train_stats["kl"]) if "kl" in train_stats else None,
         wall_time_s=time.perf_counter() - start,
         out_dir=str(out) if out is not None else None,
+        eps_success_rates=evaluation.mean_curve("eps_successes"),
+        eval_wall_time_s=float(np.sum(evaluation.history["eval_wall_s"])),
+        completed=model.num_timesteps >= steps,
     )
-    if out is not None:
+    if out is not None and result.completed:
         model.save(out / "model.zip")
         (out / "result.json").write_text(json.dumps(asdict(result), indent=2))
-    env.close()
+    train_env.close()
     eval_env.close()
     return result
+
+
+def resume_experiment(
+    run_dir: str | Path, progress_bar: bool = False, device: str = "auto", callbacks: Sequence[BaseCallback] = ()
+) -> ExperimentResult:
+    """
+    Continue an interrupted run from its last checkpoint, with the settings in its ``config.json``.
+
+    The model, replay buffer, beta, random states, env (mid-episode), step counters and evaluation
+    history all come from the checkpoint, so the resumed run computes what one uninterrupted run
+    would have (bit for bit on a CPU; see the tests).
+
+    :param run_dir: the run directory (``config.json`` and ``checkpoint/``)
+    :param progress_bar: show SB3's progress bar
+    :param device: torch device
+    :param callbacks: more callbacks
+    :raises FileNotFoundError: if the run has no config or no checkpoint
+    """
+    run_dir = Path(run_dir)
+    config_path = run_dir / "config.json"
+    if not config_path.is_file():
+        raise FileNotFoundError(f"{run_dir} is not a run directory: {config_path} is missing.")
+    config = json.loads(config_path.read_text())
+    return run_experiment(
+        env_id=config["env_id"],
+        algo=config["algo"],
+        seed=config["seed"],
+        steps=config["steps"],
+        out_dir=run_dir,
+        hyperparams=config["hyperparams"],
+        env_kwargs=config["env_kwargs"],
+        teacher=config.get("teacher"),
+        eval_freq=config["eval_freq"],
+        n_eval_episodes=config["n_eval_episodes"],
+        progress_bar=progress_bar,
+        device=device,
+        checkpoint_freq=config["checkpoint_freq"],
+        callbacks=callbacks,
+        resume=True,
+    )

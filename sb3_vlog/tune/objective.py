@@ -94,7 +94,8 @@ def run_seeds(
                 hyperparams=hyperparams,
                 env_kwargs=env_kwargs,
                 teacher=spec.teacher,
-                eval_freq=spec.steps + 1,  # the runner's own evaluation is off: this callback evaluates
+                eval_freq=eval_freq,
+                evaluate=False,  # the runner's own evaluation is off: this callback evaluates
                 n_eval_episodes=spec.n_eval_episodes,
                 progress_bar=progress_bar,
                 device=device,

@@ -38,7 +38,12 @@ def test_paper_architecture_per_env() -> None:
 
 def test_run_without_out_dir_still_reports_evaluations() -> None:
     result = run_experiment(
-        "sb3_vlog/OracleHintBandit-v0", "vlog", steps=200, hyperparams=parse_assignments(SMALL), n_eval_episodes=3
+        "sb3_vlog/OracleHintBandit-v0",
+        "vlog",
+        steps=200,
+        hyperparams=parse_assignments(SMALL),
+        n_eval_episodes=3,
+        eval_freq=20,
     )
     assert len(result.timesteps) == 10 and result.timesteps[-1] == 200
     assert np.isfinite(result.final_return) and result.final_beta is not None and result.final_kl is not None
@@ -73,3 +78,47 @@ def test_mean_sem() -> None:
     mean, sem = mean_sem([np.array([1.0, 2.0, 3.0]), np.array([3.0, 4.0])])
     np.testing.assert_allclose(mean, [2.0, 3.0])
     np.testing.assert_allclose(sem, [np.std([1, 3], ddof=1) / np.sqrt(2)] * 2)
+
+
+def test_train_runs_seeds_in_parallel_refuses_to_overwrite_and_resumes(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    out = tmp_path / "runs"
+    args = ["train", "--env", "sb3_vlog/OracleHintBandit-v0", "--steps", "120", "--eval-episodes", "2", "--no-progress"]
+    assert (
+        main([*args, "--algo", "vlog", "baseline", "--seeds", "0", "1", "--jobs", "2", "--out", str(out), "--hp", *SMALL]) == 0
+    )
+    printed = capsys.readouterr().out
+    for algo in ("vlog", "baseline"):
+        for seed in (0, 1):
+            assert (out / algo / f"seed_{seed}" / "result.json").is_file()
+            assert f"{algo} on sb3_vlog/OracleHintBandit-v0 (seed {seed}, 120 steps)" in printed
+    # an existing run is never silently replaced
+    assert main([*args, "--algo", "vlog", "--seeds", "0", "1", "--out", str(out), "--hp", *SMALL]) == 2
+    assert "already holds a run: pass --overwrite" in capsys.readouterr().err
+    (out / "vlog" / "seed_0" / "notes.txt").write_text("mine")
+    assert (
+        main([*args, "--algo", "vlog", "--seed", "0", "--out", str(out / "vlog" / "seed_0"), "--overwrite", "--hp", *SMALL])
+        == 0
+    )
+    assert (out / "vlog" / "seed_0" / "notes.txt").read_text() == "mine"  # --overwrite removes only the run's files
+    # finished runs have nothing to resume; bad arguments are one line and exit 2
+    assert main(["train", "--resume", str(out)]) == 2
+    assert "already finished" in capsys.readouterr().err
+    assert main([*args[:3], "--algo", "vlog", "--steps", "0"]) == 2
+    assert "--steps must be >= 1" in capsys.readouterr().err
+    assert main(["train", "--env", "sb3_vlog/OracleHintBandit-v0", "--algo", "dqn", "--steps", "10"]) == 2
+    assert "unknown method 'dqn'" in capsys.readouterr().err
+
+
+def test_train_resume_continues_an_interrupted_run(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    from sb3_vlog.experiments.checkpoint import CHECKPOINT_DIR
+
+    run = tmp_path / "run"
+    hp = [*SMALL, "target_update_interval=50"]
+    common = ["--env", "sb3_vlog/OracleHintBandit-v0", "--algo", "vlog", "--eval-episodes", "2", "--no-progress"]
+    assert main(["train", *common, "--steps", "300", "--out", str(run), "--eval-freq", "100", "--hp", *hp]) == 0
+    # make it look interrupted after its checkpoint at step 200: the budget was 300, result.json is gone
+    assert (run / CHECKPOINT_DIR / "state.pkl").is_file()
+    (run / "result.json").unlink()
+    assert main(["train", "--resume", str(run), "--no-progress"]) == 0
+    result = json.loads((run / "result.json").read_text())
+    assert result["completed"] and result["timesteps"] == [100, 200, 300]

@@ -1,0 +1,154 @@
+"""Checkpoints of a run, so that an interrupted run continues where it stopped (``sb3-vlog train --resume``).
+
+A checkpoint (``checkpoint/`` in the run directory) holds everything the rest of the run depends on:
+
+- ``model.zip``: the model with its optimizers, beta and its optimizer, the step and update counters
+  and the last observation (SB3's ``save``);
+- ``replay_buffer.pkl``: the replay buffer (SB3's ``save_replay_buffer``);
+- ``state.pkl``: the random states (Python, NumPy, torch, the action space), the training env in
+  the middle of its episode with its Monitor counters, the evaluation history and the number of
+  ``monitor.csv`` rows written so far.
+
+Checkpoints are taken at the start of a rollout, after the previous rollout's gradient steps, so
+that a resumed run collects and trains on the same schedule as one run in one go. A new checkpoint
+is written beside the old one and swapped in only once complete.
+"""
+
+from __future__ import annotations
+
+import pickle
+import random
+import shutil
+from pathlib import Path
+from typing import Any
+
+import cloudpickle
+import numpy as np
+import torch as th
+from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.monitor import Monitor
+from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
+
+from sb3_vlog.experiments.evaluation import PaperEvalCallback
+
+CHECKPOINT_DIR = "checkpoint"
+MONITOR_STATE = ("t_start", "rewards", "needs_reset", "episode_returns", "episode_lengths", "episode_times", "total_steps")
+"""The Monitor attributes a resumed run needs (its counters and the episode in progress)."""
+
+
+def rng_state(model: BaseAlgorithm) -> dict[str, Any]:
+    """Every random state the training loop draws from."""
+    state: dict[str, Any] = {
+        "python": random.getstate(),
+        "numpy": np.random.get_state(),
+        "torch": th.get_rng_state(),
+        "action_space": model.action_space.np_random.bit_generator.state,
+    }
+    if th.cuda.is_available():
+        state["cuda"] = th.cuda.get_rng_state_all()
+    return state
+
+
+def set_rng_state(model: BaseAlgorithm, state: dict[str, Any]) -> None:
+    """Restore :func:`rng_state`."""
+    random.setstate(state["python"])
+    np.random.set_state(state["numpy"])
+    th.set_rng_state(state["torch"])
+    model.action_space.np_random.bit_generator.state = state["action_space"]
+    if "cuda" in state and th.cuda.is_available():
+        th.cuda.set_rng_state_all(state["cuda"])
+
+
+def training_monitor(model: BaseAlgorithm) -> Monitor:
+    """The Monitor of the model's (single) training env."""
+    env = model.get_env()
+    envs = getattr(env, "envs", None)
+    if envs is None or len(envs) != 1 or not isinstance(envs[0], Monitor):
+        raise ValueError("checkpoints need the runner's training env: one Monitor-wrapped env in a DummyVecEnv.")
+    return envs[0]
+
+
+class RunCheckpoint(BaseCallback):
+    """
+    Writes a checkpoint of the run every ``every`` env steps (at the first rollout start past it).
+
+    :param run_dir: the run directory
+    :param every: env steps between checkpoints
+    :param evaluation: the run's evaluation callback (its history goes into the checkpoint)
+    """
+
+    def __init__(self, run_dir: str | Path, every: int, evaluation: PaperEvalCallback) -> None:
+        super().__init__()
+        if every < 1:
+            raise ValueError(f"checkpoint interval must be >= 1 env step, got {every}.")
+        self.run_dir = Path(run_dir)
+        self.every = every
+        self.evaluation = evaluation
+        self.next_checkpoint = every
+
+    def _on_step(self) -> bool:
+        return True
+
+    def _on_rollout_start(self) -> None:
+        if self.num_timesteps >= self.next_checkpoint:
+            self.save()
+            while self.next_checkpoint <= self.num_timesteps:
+                self.next_checkpoint += self.every
+
+    def save(self) -> Path:
+        """Write a checkpoint now; returns its directory."""
+        model = self.model
+        assert isinstance(model, OffPolicyAlgorithm)
+        monitor = training_monitor(model)
+        final = self.run_dir / CHECKPOINT_DIR
+        tmp = self.run_dir / (CHECKPOINT_DIR + ".tmp")
+        shutil.rmtree(tmp, ignore_errors=True)
+        tmp.mkdir(parents=True)
+        model.save(tmp / "model.zip")
+        model.save_replay_buffer(tmp / "replay_buffer.pkl")
+        state = {
+            "rng": rng_state(model),
+            "env": cloudpickle.dumps(monitor.env),
+            "monitor": {name: getattr(monitor, name) for name in MONITOR_STATE},
+            "monitor_rows": len(monitor.episode_returns),
+            "evaluation": self.evaluation.state(),
+            "next_checkpoint": max(self.next_checkpoint, self.num_timesteps + self.every),
+            "num_timesteps": self.num_timesteps,
+        }
+        with open(tmp / "state.pkl", "wb") as f:
+            pickle.dump(state, f)
+        old = self.run_dir / (CHECKPOINT_DIR + ".old")
+        shutil.rmtree(old, ignore_errors=True)
+        if final.exists():
+            final.rename(old)
+        tmp.rename(final)
+        shutil.rmtree(old, ignore_errors=True)
+        return final
+
+
+def load_checkpoint_state(run_dir: str | Path) -> dict[str, Any]:
+    """The ``state.pkl`` of a run's checkpoint."""
+    path = Path(run_dir) / CHECKPOINT_DIR / "state.pkl"
+    if not path.is_file():
+        raise FileNotFoundError(
+            f"{run_dir} has no checkpoint ({path} is missing): only runs started with checkpoints can be resumed."
+        )
+    with open(path, "rb") as f:
+        state: dict[str, Any] = pickle.load(f)
+    return state
+
+
+def restore_env_state(monitor: Monitor, state: dict[str, Any]) -> None:
+    """Put the checkpointed env (mid-episode) and its Monitor counters back into ``monitor``."""
+    monitor.env = cloudpickle.loads(state["env"])
+    for name, value in state["monitor"].items():
+        setattr(monitor, name, value)
+
+
+def truncate_monitor_csv(path: str | Path, rows: int) -> None:
+    """Keep the header and the first ``rows`` episodes of a ``monitor.csv`` (episodes after a checkpoint are replayed)."""
+    path = Path(path)
+    lines = path.read_text().splitlines(keepends=True)
+    header = 2  # the JSON comment line and the column names
+    path.write_text("".join(lines[: header + rows]))

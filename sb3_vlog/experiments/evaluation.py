@@ -1,0 +1,209 @@
+"""The paper's evaluation protocol, run in parallel: greedy and epsilon-greedy episodes on one VecEnv.
+
+Every ``eval_freq`` env steps (the paper: ``max(T / 200, 5000)``) and once more at the end of
+training, :class:`PaperEvalCallback` plays ``n_eval_episodes`` greedy episodes and as many
+epsilon-greedy ones. The episodes of one protocol run side by side on a VecEnv of
+``n_eval_episodes`` envs, one batched ``predict`` per step, through SB3's ``evaluate_policy``
+(sb3-contrib's for envs with action masks). Every evaluation reseeds the envs from the
+evaluation's index, so a run and its resumed copy see the same episodes.
+
+``evaluations.npz`` keeps SB3's ``EvalCallback`` keys for the greedy episodes (``timesteps``,
+``results``, ``ep_lengths``, ``successes``) and adds ``eps_results``, ``eps_ep_lengths``,
+``eps_successes`` for the epsilon-greedy ones, and ``eval_wall_s``, the seconds each evaluation took.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.evaluation import evaluate_policy
+from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
+
+from sb3_vlog.common.masking import is_masking_supported
+
+EVAL_SEED_STRIDE = 1_000
+"""Evaluation ``k`` seeds its envs with ``seed + k * EVAL_SEED_STRIDE + i`` (env ``i``)."""
+
+PROTOCOLS: tuple[str, ...] = ("greedy", "epsilon")
+"""The paper's two evaluation protocols: greedy (epsilon 0) and the training epsilon."""
+
+
+def paper_eval_freq(steps: int) -> int:
+    """The paper's evaluation interval: every ``max(T / 200, 5000)`` env steps for a budget of ``T``."""
+    return max(steps // 200, 5000)
+
+
+def make_eval_vec_env(env_fn: Callable[[], gym.Env], n_envs: int) -> DummyVecEnv:
+    """A VecEnv of ``n_envs`` copies of ``env_fn()``, one per parallel evaluation episode."""
+    if n_envs < 1:
+        raise ValueError(f"n_eval_episodes must be >= 1, got {n_envs}.")
+    return DummyVecEnv([env_fn] * n_envs)
+
+
+def evaluate_episodes(
+    model: BaseAlgorithm, env: VecEnv, seed: int, deterministic: bool
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """
+    One episode on each env of ``env``, side by side (one batched ``predict`` per step).
+
+    :param model: the model to evaluate
+    :param env: the VecEnv; env ``i`` is seeded with ``seed + i``
+    :param seed: the seed of env 0
+    :param deterministic: greedy actions (else the model's epsilon-greedy ``predict``)
+    :return: per-episode returns, lengths and success flags (``info["is_success"]`` of the last
+        step, or 0), each of shape ``(env.num_envs,)``, in env order
+    """
+    n = env.num_envs
+    env.seed(seed)
+    successes = np.zeros(n)
+    returns = np.full(n, np.nan)
+    lengths = np.zeros(n, dtype=np.int64)
+    done = np.zeros(n, dtype=bool)
+
+    def record(local: dict[str, Any], _globals: dict[str, Any]) -> None:
+        i = local["i"]
+        if local["dones"][i] and not done[i]:
+            done[i] = True
+            lengths[i] = local["current_lengths"][i]
+            returns[i] = local["current_rewards"][i]
+            successes[i] = float(local["info"].get("is_success", 0.0))
+
+    if is_masking_supported(env):
+        from sb3_contrib.common.maskable.evaluation import evaluate_policy as maskable_evaluate_policy
+
+        maskable_evaluate_policy(
+            model,  # type: ignore[arg-type]
+            env,
+            n_eval_episodes=n,
+            deterministic=deterministic,
+            callback=record,
+            warn=False,
+            use_masking=True,
+        )
+    else:
+        evaluate_policy(model, env, n_eval_episodes=n, deterministic=deterministic, callback=record, warn=False)
+    return returns, lengths, successes
+
+
+class PaperEvalCallback(BaseCallback):
+    """
+    The paper's evaluation: every ``eval_freq`` env steps (and at the end of training),
+    ``n_eval_episodes`` greedy and as many epsilon-greedy episodes, run in parallel.
+
+    :param eval_env: a VecEnv with one env per evaluation episode (:func:`make_eval_vec_env`)
+    :param eval_freq: env steps between evaluations (:func:`paper_eval_freq`)
+    :param seed: base seed of the evaluation envs
+    :param log_path: a directory where ``evaluations.npz`` is written after each evaluation (None: not written)
+    :param protocols: which protocols to run (default both: ``"greedy"``, ``"epsilon"``)
+    :param total_timesteps: the run's budget: the evaluation at the end of training runs only once
+        the model has reached it (a learn() cut short, e.g. before a resume, adds none)
+    :param verbose: 1 prints a line per evaluation
+    """
+
+    def __init__(
+        self,
+        eval_env: VecEnv,
+        eval_freq: int,
+        seed: int = 0,
+        log_path: str | Path | None = None,
+        protocols: tuple[str, ...] = PROTOCOLS,
+        total_timesteps: int | None = None,
+        verbose: int = 0,
+    ) -> None:
+        super().__init__(verbose)
+        if eval_freq < 1:
+            raise ValueError(f"eval_freq must be >= 1 env step, got {eval_freq}.")
+        unknown = set(protocols) - set(PROTOCOLS)
+        if unknown or not protocols:
+            raise ValueError(f"protocols must be a non-empty subset of {PROTOCOLS}, got {protocols}.")
+        self.eval_env = eval_env
+        self.eval_freq = eval_freq
+        self.seed = seed
+        self.protocols = tuple(protocols)
+        self.log_path = Path(log_path) / "evaluations.npz" if log_path is not None else None
+        self.history: dict[str, list[Any]] = {key: [] for key in self.history_keys()}
+        self.next_eval = eval_freq
+        self.total_timesteps = total_timesteps
+
+    def history_keys(self) -> list[str]:
+        """The arrays of ``evaluations.npz``."""
+        keys = ["timesteps", "eval_wall_s"]
+        for protocol in self.protocols:
+            prefix = "" if protocol == "greedy" else "eps_"
+            keys += [f"{prefix}results", f"{prefix}ep_lengths", f"{prefix}successes"]
+        return keys
+
+    # ------------------------------------------------------------------ state (for checkpoints)
+    def state(self) -> dict[str, Any]:
+        """What a checkpoint needs to continue this callback: the history and the next evaluation step."""
+        return {"history": {k: [np.asarray(v) for v in vs] for k, vs in self.history.items()}, "next_eval": self.next_eval}
+
+    def load_state(self, state: dict[str, Any]) -> None:
+        """Continue from :meth:`state`."""
+        self.history = {k: list(vs) for k, vs in state["history"].items()}
+        self.next_eval = int(state["next_eval"])
+        self._write()
+
+    # ------------------------------------------------------------------ SB3 hooks
+    def _on_step(self) -> bool:
+        if self.num_timesteps >= self.next_eval:
+            self.evaluate()
+            while self.next_eval <= self.num_timesteps:
+                self.next_eval += self.eval_freq
+        return True
+
+    def _on_training_end(self) -> None:
+        # the final evaluation, unless one just ran at this step or the run stopped before its budget
+        if self.total_timesteps is not None and self.num_timesteps < self.total_timesteps:
+            return
+        if not self.history["timesteps"] or self.history["timesteps"][-1] != self.num_timesteps:
+            self.evaluate()
+
+    # ------------------------------------------------------------------ evaluation
+    @property
+    def n_evaluations(self) -> int:
+        """Evaluations done so far."""
+        return len(self.history["timesteps"])
+
+    def evaluate(self) -> dict[str, float]:
+        """Run one evaluation now, record it and write ``evaluations.npz``; returns the mean figures."""
+        start = time.perf_counter()
+        seed = self.seed + self.n_evaluations * EVAL_SEED_STRIDE
+        summary: dict[str, float] = {}
+        for protocol in self.protocols:
+            returns, lengths, successes = evaluate_episodes(self.model, self.eval_env, seed, protocol == "greedy")
+            prefix = "" if protocol == "greedy" else "eps_"
+            self.history[f"{prefix}results"].append(returns)
+            self.history[f"{prefix}ep_lengths"].append(lengths)
+            self.history[f"{prefix}successes"].append(successes)
+            summary[f"{protocol}_return"] = float(np.mean(returns))
+            summary[f"{protocol}_success"] = float(np.mean(successes))
+            self.logger.record(f"eval/{protocol}_mean_reward", float(np.mean(returns)))
+            self.logger.record(f"eval/{protocol}_success_rate", float(np.mean(successes)))
+        self.history["timesteps"].append(self.num_timesteps)
+        self.history["eval_wall_s"].append(time.perf_counter() - start)
+        self._write()
+        if self.verbose:
+            figures = ", ".join(f"{k} {v:.3f}" for k, v in summary.items())
+            print(f"eval at {self.num_timesteps} steps: {figures}")
+        return summary
+
+    def _write(self) -> None:
+        if self.log_path is None:
+            return
+        arrays = {k: np.asarray(v) for k, v in self.history.items()}
+        tmp = self.log_path.with_name(self.log_path.stem + ".tmp.npz")
+        np.savez(tmp, **arrays)  # type: ignore[arg-type]
+        tmp.replace(self.log_path)  # a reader never sees a half-written file
+
+    # ------------------------------------------------------------------ summaries
+    def mean_curve(self, key: str) -> list[float]:
+        """The per-evaluation mean of ``key`` (e.g. ``"results"``, ``"eps_successes"``)."""
+        return [float(np.mean(v)) for v in self.history.get(key, [])]

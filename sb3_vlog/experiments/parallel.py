@@ -1,0 +1,237 @@
+"""Several runs (methods x seeds) as parallel processes, one per core, with one progress line.
+
+Each run is a separate process (``spawn``) with its own torch thread count (1 by default: two
+processes with torch's default threads on a 2-core machine slow each other down many times over)
+and its own run directory. Progress from every run is summed into one bar. Ctrl-C stops the
+runs: those that finished keep their results, the others keep their last checkpoint and can be
+continued with ``sb3-vlog train --resume DIR``.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import queue as queue_module
+import threading
+from collections.abc import Sequence
+from concurrent.futures import Future, ProcessPoolExecutor
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from stable_baselines3.common.callbacks import BaseCallback
+
+from sb3_vlog.experiments.runner import ExperimentResult, resume_experiment, run_experiment
+
+PROGRESS_EVERY = 1_000
+"""Env steps between two progress messages of a run."""
+
+
+@dataclass(frozen=True)
+class RunRequest:
+    """
+    One run of :func:`run_many`: the arguments of :func:`~sb3_vlog.experiments.run_experiment`,
+    or a run directory to resume.
+
+    :param env_id: the env
+    :param algo: the method
+    :param seed: the seed
+    :param steps: the budget in env steps
+    :param out_dir: the run directory
+    :param hyperparams: overrides of the method's arguments
+    :param env_kwargs: ``gymnasium.make`` arguments
+    :param teacher: an OracleDQN path (opd only)
+    :param eval_freq: env steps between evaluations (None: the paper's)
+    :param n_eval_episodes: episodes per evaluation and protocol
+    :param device: torch device
+    :param checkpoint_freq: env steps between checkpoints (None: one per evaluation)
+    :param resume: continue ``out_dir`` from its checkpoint (the other fields but ``device`` are read from it)
+    """
+
+    env_id: str
+    algo: str
+    seed: int
+    steps: int
+    out_dir: str
+    hyperparams: dict[str, Any] = field(default_factory=dict)
+    env_kwargs: dict[str, Any] = field(default_factory=dict)
+    teacher: str | None = None
+    eval_freq: int | None = None
+    n_eval_episodes: int = 10
+    device: str = "auto"
+    checkpoint_freq: int | None = None
+    resume: bool = False
+
+    @property
+    def label(self) -> str:
+        """``algo/seed``, as in the progress line."""
+        return f"{self.algo}/seed_{self.seed}"
+
+
+_progress_queue: Any = None
+
+
+def _init_worker(progress_queue: Any, threads: int) -> None:
+    import torch as th
+
+    global _progress_queue
+    _progress_queue = progress_queue
+    th.set_num_threads(threads)
+
+
+class _ReportProgress(BaseCallback):
+    """Sends ``(index, env steps done)`` to the parent every :data:`PROGRESS_EVERY` env steps."""
+
+    def __init__(self, index: int, progress_queue: Any) -> None:
+        super().__init__()
+        self.index = index
+        self.progress_queue = progress_queue
+        self._last = 0
+
+    def _on_step(self) -> bool:
+        if self.num_timesteps - self._last >= PROGRESS_EVERY:
+            self._last = self.num_timesteps
+            self.progress_queue.put((self.index, self.num_timesteps))
+        return True
+
+
+def _run_one(index: int, request: RunRequest) -> ExperimentResult:
+    callbacks = [_ReportProgress(index, _progress_queue)] if _progress_queue is not None else []
+    result = _run(request, callbacks)
+    if _progress_queue is not None:
+        _progress_queue.put((index, result.steps))
+    return result
+
+
+def _run(
+    request: RunRequest, callbacks: Sequence[BaseCallback] = (), progress_bar: bool = False, verbose: int = 0
+) -> ExperimentResult:
+    if request.resume:
+        return resume_experiment(request.out_dir, device=request.device, callbacks=callbacks, progress_bar=progress_bar)
+    return run_experiment(
+        request.env_id,
+        request.algo,
+        seed=request.seed,
+        steps=request.steps,
+        out_dir=request.out_dir,
+        hyperparams=request.hyperparams,
+        env_kwargs=request.env_kwargs,
+        teacher=request.teacher,
+        eval_freq=request.eval_freq,
+        n_eval_episodes=request.n_eval_episodes,
+        device=request.device,
+        checkpoint_freq=request.checkpoint_freq,
+        callbacks=callbacks,
+        progress_bar=progress_bar,
+        verbose=verbose,
+    )
+
+
+@dataclass
+class RunOutcome:
+    """
+    What became of one run of :func:`run_many`.
+
+    :param request: the run
+    :param result: its summary, if it finished
+    :param error: why it did not (an exception's message, or ``"interrupted"``)
+    """
+
+    request: RunRequest
+    result: ExperimentResult | None = None
+    error: str | None = None
+
+
+def run_in_process(request: RunRequest, threads: int = 1, progress_bar: bool = True, verbose: int = 0) -> RunOutcome:
+    """
+    One run in this process (SB3's progress bar); Ctrl-C stops it, keeping its last checkpoint.
+
+    :param request: the run
+    :param threads: torch threads
+    :param progress_bar: SB3's progress bar
+    :param verbose: SB3 verbosity
+    """
+    import torch as th
+
+    th.set_num_threads(threads)
+    outcome = RunOutcome(request)
+    try:
+        outcome.result = _run(request, progress_bar=progress_bar, verbose=verbose)
+    except KeyboardInterrupt:
+        outcome.error = "interrupted"
+    return outcome
+
+
+def run_many(requests: Sequence[RunRequest], jobs: int = 1, threads: int = 1, progress_bar: bool = True) -> list[RunOutcome]:
+    """
+    Run ``requests`` as up to ``jobs`` parallel processes, each with ``threads`` torch threads.
+
+    :param requests: the runs (each writes its own ``out_dir``)
+    :param jobs: parallel processes (one per core is the fastest)
+    :param threads: torch threads per process
+    :param progress_bar: one tqdm line summing every run's env steps
+    :return: one outcome per request, in order; on Ctrl-C the unfinished ones say ``"interrupted"``
+    :raises ValueError: for ``jobs`` or ``threads`` < 1, or two runs sharing an ``out_dir``
+    """
+    if jobs < 1 or threads < 1:
+        raise ValueError(f"jobs and threads must be >= 1, got jobs={jobs}, threads={threads}.")
+    dirs = [str(Path(r.out_dir).resolve()) for r in requests]
+    if len(set(dirs)) != len(dirs):
+        raise ValueError("two runs would write the same directory: give each (method, seed) its own out_dir.")
+    ctx = mp.get_context("spawn")
+    progress_queue = ctx.Queue()
+    done_steps = [0] * len(requests)
+    outcomes = [RunOutcome(r) for r in requests]
+    stop = threading.Event()
+    bar = None
+    if progress_bar:
+        from tqdm import tqdm
+
+        bar = tqdm(total=sum(r.steps for r in requests), unit="step", desc=f"0/{len(requests)} runs done", smoothing=0.05)
+
+    def follow() -> None:
+        while not stop.is_set():
+            try:
+                index, steps = progress_queue.get(timeout=0.2)
+            except queue_module.Empty:
+                continue
+            step = max(0, steps - done_steps[index])
+            done_steps[index] = max(done_steps[index], steps)
+            if bar is not None:
+                bar.update(step)
+
+    reader = threading.Thread(target=follow, daemon=True)
+    reader.start()
+    executor = ProcessPoolExecutor(
+        max_workers=jobs, mp_context=ctx, initializer=_init_worker, initargs=(progress_queue, threads)
+    )
+    futures: list[Future[ExperimentResult]] = [executor.submit(_run_one, i, r) for i, r in enumerate(requests)]
+    try:
+        for i, future in enumerate(futures):
+            try:
+                outcomes[i].result = future.result()
+            except KeyboardInterrupt:
+                raise
+            except Exception as err:
+                outcomes[i].error = f"{type(err).__name__}: {err}"
+            if bar is not None:
+                finished = sum(o.result is not None or o.error is not None for o in outcomes)
+                bar.set_description(f"{finished}/{len(requests)} runs done")
+    except KeyboardInterrupt:
+        for future in futures:
+            future.cancel()
+        # the runs' checkpoints are swapped in whole, so stopping a worker at any point is safe
+        for process in list(getattr(executor, "_processes", {}).values()):
+            process.terminate()
+        for i, outcome in enumerate(outcomes):
+            if outcome.result is None and outcome.error is None:
+                if futures[i].done() and not futures[i].cancelled() and futures[i].exception() is None:
+                    outcome.result = futures[i].result()
+                else:
+                    outcome.error = "interrupted"
+    finally:
+        executor.shutdown(wait=True, cancel_futures=True)
+        stop.set()
+        reader.join()
+        if bar is not None:
+            bar.close()
+    return outcomes

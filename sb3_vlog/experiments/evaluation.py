@@ -3,8 +3,7 @@
 Every ``eval_freq`` env steps (the paper: ``max(T / 200, 5000)``) and once more at the end of
 training, :class:`PaperEvalCallback` plays ``n_eval_episodes`` greedy episodes and as many
 epsilon-greedy ones. The episodes of one protocol run side by side on a VecEnv of
-``n_eval_episodes`` envs, one batched ``predict`` per step, through SB3's ``evaluate_policy``
-(sb3-contrib's for envs with action masks). Every evaluation reseeds the envs from the
+``n_eval_episodes`` envs, one batched ``predict`` per step. Every evaluation reseeds the envs from the
 evaluation's index, so a run and its resumed copy see the same episodes.
 
 ``evaluations.npz`` keeps SB3's ``EvalCallback`` keys for the greedy episodes (``timesteps``,
@@ -23,8 +22,7 @@ import gymnasium as gym
 import numpy as np
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback
-from stable_baselines3.common.evaluation import evaluate_policy
-from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
+from stable_baselines3.common.vec_env import DummyVecEnv
 
 from sb3_vlog.common.masking import is_masking_supported
 
@@ -48,48 +46,58 @@ def make_eval_vec_env(env_fn: Callable[[], gym.Env], n_envs: int) -> DummyVecEnv
 
 
 def evaluate_episodes(
-    model: BaseAlgorithm, env: VecEnv, seed: int, deterministic: bool
+    model: BaseAlgorithm, env: DummyVecEnv, seed: int, deterministic: bool
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """
-    One episode on each env of ``env``, side by side (one batched ``predict`` per step).
+    One episode on each env of ``env``, side by side: one batched ``predict`` per step over the
+    episodes still running (a finished episode's env is not stepped again).
 
-    :param model: the model to evaluate
-    :param env: the VecEnv; env ``i`` is seeded with ``seed + i``
+    The envs are stepped directly (``env.envs``), without the VecEnv's auto-reset and its copy of
+    the infos at every step; the episodes are those SB3's ``evaluate_policy`` plays on the same
+    VecEnv after ``env.seed(seed)`` (the tests check it).
+
+    :param model: the model to evaluate (its ``predict`` takes a batch of observations and, for
+        envs with action masks, ``action_masks``)
+    :param env: a DummyVecEnv; env ``i`` is reset with seed ``seed + i``
     :param seed: the seed of env 0
     :param deterministic: greedy actions (else the model's epsilon-greedy ``predict``)
     :return: per-episode returns, lengths and success flags (``info["is_success"]`` of the last
         step, or 0), each of shape ``(env.num_envs,)``, in env order
     """
-    n = env.num_envs
-    env.seed(seed)
-    successes = np.zeros(n)
-    returns = np.full(n, np.nan)
+    envs = env.envs
+    n = len(envs)
+    masked = is_masking_supported(env)
+    returns = np.zeros(n)
     lengths = np.zeros(n, dtype=np.int64)
-    done = np.zeros(n, dtype=bool)
-
-    def record(local: dict[str, Any], _globals: dict[str, Any]) -> None:
-        i = local["i"]
-        if local["dones"][i] and not done[i]:
-            done[i] = True
-            lengths[i] = local["current_lengths"][i]
-            returns[i] = local["current_rewards"][i]
-            successes[i] = float(local["info"].get("is_success", 0.0))
-
-    if is_masking_supported(env):
-        from sb3_contrib.common.maskable.evaluation import evaluate_policy as maskable_evaluate_policy
-
-        maskable_evaluate_policy(
-            model,  # type: ignore[arg-type]
-            env,
-            n_eval_episodes=n,
-            deterministic=deterministic,
-            callback=record,
-            warn=False,
-            use_masking=True,
-        )
-    else:
-        evaluate_policy(model, env, n_eval_episodes=n, deterministic=deterministic, callback=record, warn=False)
+    successes = np.zeros(n)
+    observations: list[Any] = [e.reset(seed=seed + i)[0] for i, e in enumerate(envs)]
+    running = list(range(n))
+    while running:
+        batch = _stack([observations[i] for i in running])
+        masks = np.stack([envs[i].get_wrapper_attr("action_masks")() for i in running]) if masked else None
+        if masks is None:
+            actions, _ = model.predict(batch, deterministic=deterministic)
+        else:
+            actions, _ = model.predict(batch, deterministic=deterministic, action_masks=masks)  # type: ignore[call-arg]
+        still = []
+        for i, action in zip(running, np.asarray(actions).reshape(len(running), -1), strict=True):
+            act = action.item() if action.size == 1 else action
+            observations[i], reward, terminated, truncated, info = envs[i].step(act)
+            returns[i] += float(reward)
+            lengths[i] += 1
+            if terminated or truncated:
+                successes[i] = float(info.get("is_success", 0.0))
+            else:
+                still.append(i)
+        running = still
     return returns, lengths, successes
+
+
+def _stack(observations: list[Any]) -> Any:
+    """A batch from a list of single observations (Dict or array)."""
+    if isinstance(observations[0], dict):
+        return {key: np.stack([obs[key] for obs in observations]) for key in observations[0]}
+    return np.stack(observations)
 
 
 class PaperEvalCallback(BaseCallback):
@@ -109,7 +117,7 @@ class PaperEvalCallback(BaseCallback):
 
     def __init__(
         self,
-        eval_env: VecEnv,
+        eval_env: DummyVecEnv,
         eval_freq: int,
         seed: int = 0,
         log_path: str | Path | None = None,

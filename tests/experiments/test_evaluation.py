@@ -153,3 +153,14 @@ def test_resume_needs_a_checkpoint(tmp_path: Path) -> None:
         resume_experiment(tmp_path)
     with pytest.raises(FileNotFoundError, match="not a run directory"):
         resume_experiment(tmp_path / "nothing")
+
+
+def test_parallel_evaluation_honours_action_masks() -> None:
+    # MaskedHint raises on an invalid action, so finishing every episode shows the masks were applied
+    env_id = "sb3_vlog/MaskedHint-v0"
+    model = VLOGDQN("MultiInputPolicy", make_env(env_id), learning_starts=50, seed=0, policy_kwargs={"hidden_size": 16})
+    model.learn(100)
+    vec = make_eval_vec_env(lambda: make_env(env_id), 8)
+    for deterministic in (True, False):
+        returns, lengths, _ = evaluate_episodes(model, vec, seed=5, deterministic=deterministic)
+        assert np.isfinite(returns).all() and (lengths >= 1).all()

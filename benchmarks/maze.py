@@ -1,89 +1,160 @@
-"""Maze comparison (the paper's Fig. 2 at a small budget): K seeds x methods x T env steps.
+"""The paper's maze (Fig. 2): methods x seeds x T env steps, as parallel processes, and their report.
 
-Prints the final success rate of each method side by side (mean ± SEM over seeds) and writes the
-learning curves and the latent PCA as PNG files.
+Runs every (method, seed) with the paper's settings (replay of the whole run, epsilon 0.1, the
+paper's evaluation: 10 greedy and 10 epsilon-greedy episodes every max(T/200, 5000) steps) as
+``--jobs`` processes of one torch thread each, then prints one table (mean ± SEM over seeds) and
+writes the learning curves and the latent PCA (Fig. 2C, with the four wall-separated cells of
+Fig. 2D marked) as PNG files. Every run writes as it goes, so ``--report`` summarises runs that
+are still going or were cut short (up to the step they reached), and ``--resume`` continues them.
 
-    python benchmarks/maze.py --seeds 2 --steps 100000 --algos vlog baseline --out runs/maze
+    python benchmarks/maze.py --seeds 2 --steps 4000000 --algos vlog baseline vlog-no-oracle --jobs 2
+    python benchmarks/maze.py --report --out runs/maze4m        # the table and figures of those runs
+    python benchmarks/maze.py --resume --out runs/maze4m --jobs 2
 
-Not part of the test suite (the paper trains 4M steps x 8 seeds).
+VLOG runs act on a sample of the prior, also in greedy evaluation, as the paper's authors do
+(``policy_kwargs.deterministic_latent="sample"``); ``--hp`` adds or overrides settings.
 """
 
 from __future__ import annotations
 
 import argparse
 import csv
+import json
 import time
 from pathlib import Path
 
 import numpy as np
-import torch as th
 
-from sb3_vlog.experiments import method_names, run_experiment
-from sb3_vlog.experiments.algos import parse_assignments
+from sb3_vlog.experiments.algos import get_method, parse_assignments
+from sb3_vlog.experiments.parallel import RunRequest, run_many
 from sb3_vlog.experiments.plotting import find_runs, plot_learning_curves, plot_maze_pca
 
+MAZE_ID = "sb3_vlog/Maze-v0"
 
-def training_goal_reaches(run_dir: Path, max_episode_steps: int) -> tuple[int, int]:
-    """(training episodes that reached the goal, training episodes) from the run's monitor.csv."""
+
+def training_episodes(run_dir: Path, max_episode_steps: int) -> tuple[int, int, int]:
+    """(training episodes that reached the goal, training episodes, env steps) from a run's monitor.csv."""
     with open(run_dir / "monitor.csv") as f:
         rows = list(csv.DictReader(line for line in f if not line.startswith("#")))
-    return sum(int(row["l"]) < max_episode_steps for row in rows), len(rows)
+    lengths = [int(row["l"]) for row in rows]
+    return sum(n < max_episode_steps for n in lengths), len(lengths), sum(lengths)
+
+
+def mean_sem(values: list[float]) -> str:
+    """``mean ± SEM`` over seeds (SEM 0 for one seed)."""
+    arr = np.asarray(values, dtype=float)
+    sem = arr.std(ddof=1) / np.sqrt(len(arr)) if len(arr) > 1 else 0.0
+    return f"{arr.mean():.2f} ± {sem:.2f}"
+
+
+def first_solved(timesteps: np.ndarray, rates: np.ndarray, level: float = 0.9) -> str:
+    """The first evaluation step whose success rate reaches ``level`` (``-`` if none)."""
+    hits = np.flatnonzero(rates >= level)
+    return f"{int(timesteps[hits[0]]):,}" if hits.size else "-"
+
+
+def report(out: Path, max_episode_steps: int) -> None:
+    """Print the table of every maze run below ``out`` and write the figures there."""
+    runs = [r for r in find_runs([out]) if r.env_id == MAZE_ID]
+    by_algo: dict[str, list] = {}
+    for run in runs:
+        by_algo.setdefault(run.algo, []).append(run)
+    print(f"\nmaze runs below {out} (success rate of 10 greedy / 10 epsilon-greedy evaluation episodes):")
+    header = (
+        f"{'method':<16}{'seeds':>6}{'env steps reached':>20}{'final greedy':>15}{'final eps-greedy':>18}"
+        f"{'mean greedy':>14}{'goal reached in training':>27}{'wall h/run':>12}"
+    )
+    print(header)
+    for algo, algo_runs in sorted(by_algo.items()):
+        finals = [float(r.success_rates[-1]) for r in algo_runs if r.success_rates is not None]
+        eps = [float(r.eps_success_rates[-1]) for r in algo_runs if r.eps_success_rates is not None]
+        means = [float(np.mean(r.success_rates)) for r in algo_runs if r.success_rates is not None]
+        reached, episodes, steps, walls = 0, 0, [], []
+        for run in algo_runs:
+            goal, n, s = training_episodes(run.run_dir, max_episode_steps)
+            reached, episodes = reached + goal, episodes + n
+            steps.append(s)
+            result = run.run_dir / "result.json"
+            if result.is_file():
+                walls.append(json.loads(result.read_text())["wall_time_s"] / 3600)
+        wall = f"{np.mean(walls):.2f}" if walls else "running"
+        print(
+            f"{algo:<16}{len(algo_runs):>6}{f'{min(steps):,}-{max(steps):,}':>20}{mean_sem(finals):>15}"
+            f"{mean_sem(eps):>18}{mean_sem(means):>14}{f'{reached}/{episodes}':>27}{wall:>12}"
+        )
+    print("per seed: first evaluation with greedy success >= 0.9 (epsilon-greedy):")
+    for algo, algo_runs in sorted(by_algo.items()):
+        cells = []
+        for run in sorted(algo_runs, key=lambda r: r.seed):
+            greedy = first_solved(run.timesteps, run.success_rates) if run.success_rates is not None else "-"
+            eps = first_solved(run.timesteps, run.eps_success_rates) if run.eps_success_rates is not None else "-"
+            cells.append(f"seed {run.seed}: {greedy} ({eps})")
+        print(f"  {algo:<16}" + "; ".join(cells))
+    written = [
+        *plot_learning_curves(runs, out, metric="success"),
+        *plot_learning_curves(runs, out, metric="eps_success"),
+        *plot_maze_pca(runs, out),
+    ]
+    for path in written:
+        print(f"wrote {path}")
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--seeds", type=int, default=2, help="number of seeds per method (0..K-1)")
-    parser.add_argument("--steps", type=int, default=100_000, help="env steps per run")
-    parser.add_argument("--algos", nargs="+", default=["vlog", "baseline"], help=f"methods among {method_names()}")
+    parser.add_argument("--steps", type=int, default=4_000_000, help="env steps per run (the paper: 4,000,000)")
+    parser.add_argument("--algos", nargs="+", default=["vlog", "baseline", "vlog-no-oracle"], help="methods")
     parser.add_argument("--learning-starts", type=int, default=None, help="default: min(50,000, steps / 10)")
     parser.add_argument("--max-episode-steps", type=int, default=5000, help="maze truncation (5000 as the paper)")
-    parser.add_argument("--eval-episodes", type=int, default=5)
+    parser.add_argument("--eval-episodes", type=int, default=10, help="greedy and epsilon-greedy episodes per evaluation")
     parser.add_argument("--hp", nargs="*", default=[], metavar="KEY=VALUE", help="more hyperparameter overrides")
-    parser.add_argument("--out", default="runs/maze", help="where runs and plots are written")
-    parser.add_argument("--threads", type=int, default=1, help="torch threads")
+    parser.add_argument("--out", default="runs/maze", help="where runs and figures are written")
+    parser.add_argument("--jobs", type=int, default=2, help="parallel runs, one process each (one per core)")
+    parser.add_argument("--threads", type=int, default=1, help="torch threads per run")
+    parser.add_argument("--report", action="store_true", help="only print the table and write the figures of --out")
+    parser.add_argument("--resume", action="store_true", help="continue the unfinished runs below --out")
     args = parser.parse_args()
 
-    th.set_num_threads(args.threads)
-    learning_starts = args.learning_starts if args.learning_starts is not None else min(50_000, args.steps // 10)
-    hyperparams = {"learning_starts": learning_starts, **parse_assignments(args.hp)}
     out = Path(args.out)
-    finals: dict[str, list[float]] = {algo: [] for algo in args.algos}
-    reaches: dict[str, list[tuple[int, int]]] = {algo: [] for algo in args.algos}
     started = time.perf_counter()
-    for seed in range(args.seeds):
+    if args.report:
+        report(out, args.max_episode_steps)
+        return
+    if args.resume:
+        requests = [
+            RunRequest(MAZE_ID, c["algo"], c["seed"], c["steps"], str(p.parent), resume=True)
+            for p in sorted(out.rglob("config.json"))
+            if not (p.parent / "result.json").is_file()
+            for c in [json.loads(p.read_text())]
+        ]
+    else:
+        learning_starts = args.learning_starts if args.learning_starts is not None else min(50_000, args.steps // 10)
+        extra = parse_assignments(args.hp)
+        requests = []
         for algo in args.algos:
-            result = run_experiment(
-                "sb3_vlog/Maze-v0",
-                algo,
-                seed=seed,
-                steps=args.steps,
-                out_dir=out / algo / f"seed_{seed}",
-                hyperparams=hyperparams,
-                env_kwargs={"max_episode_steps": args.max_episode_steps},
-                n_eval_episodes=args.eval_episodes,
-                progress_bar=True,
-            )
-            finals[algo].append(result.success_rates[-1])
-            reaches[algo].append(training_goal_reaches(out / algo / f"seed_{seed}", args.max_episode_steps))
-            goal, episodes = reaches[algo][-1]
-            print(
-                f"{algo:>16} seed {seed}: final success {result.success_rates[-1]:.2f}, "
-                f"training episodes that reached the goal {goal}/{episodes} ({result.wall_time_s:.0f} s)"
-            )
-
-    print(f"\nmaze, {args.seeds} seeds x {args.steps} steps (learning_starts {learning_starts}), final success rate:")
-    print("  ".join(f"{algo:>16}" for algo in args.algos))
-    cells = []
-    for algo in args.algos:
-        values = np.array(finals[algo])
-        sem = values.std(ddof=1) / np.sqrt(len(values)) if len(values) > 1 else 0.0
-        cells.append(f"{values.mean():>9.2f} ± {sem:.2f}")
-    print("  ".join(f"{c:>16}" for c in cells))
-    print("training episodes that reached the goal (all seeds):")
-    print("  ".join(f"{f'{sum(g for g, _ in reaches[a])}/{sum(n for _, n in reaches[a])}':>16}" for a in args.algos))
-    runs = find_runs([out])
-    for path in [*plot_learning_curves(runs, out, metric="success"), *plot_maze_pca(runs, out)]:
-        print(f"wrote {path}")
+            get_method(algo)
+            hyperparams = {"learning_starts": learning_starts, **extra}
+            if get_method(algo).vlog:
+                policy_kwargs = {"deterministic_latent": "sample", **hyperparams.get("policy_kwargs", {})}
+                hyperparams["policy_kwargs"] = policy_kwargs
+            for seed in range(args.seeds):
+                requests.append(
+                    RunRequest(
+                        MAZE_ID,
+                        algo,
+                        seed,
+                        args.steps,
+                        str(out / algo / f"seed_{seed}"),
+                        hyperparams=hyperparams,
+                        env_kwargs={"max_episode_steps": args.max_episode_steps},
+                        n_eval_episodes=args.eval_episodes,
+                    )
+                )
+    outcomes = run_many(requests, jobs=args.jobs, threads=args.threads)
+    for outcome in outcomes:
+        if outcome.result is None:
+            print(f"{outcome.request.label}: not finished ({outcome.error}); continue with --resume --out {out}")
+    report(out, args.max_episode_steps)
     print(f"total {time.perf_counter() - started:.0f} s")
 
 

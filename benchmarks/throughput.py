@@ -16,7 +16,8 @@ device is synchronised at both ends of the clock. With ``--rounds R`` the timed 
 chunks, the algorithms taking turns, so that a change of load on a shared machine hits all alike.
 
 Each line gives env steps per wall-clock second and, beside it, per CPU-second of this process.
-The last line is ``vlog/dqn speed ratio: X`` (VLOGDQN's wall-clock env steps/s over DQN's).
+The last line is ``vlog/dqn speed ratio: X`` (VLOGDQN's wall-clock env steps/s over DQN's); with
+``--env maze`` a line ``vlog maze env steps/s: X`` follows.
 
 Usage::
 
@@ -24,6 +25,7 @@ Usage::
     python benchmarks/throughput.py --steps 8000 --device cuda
     python benchmarks/throughput.py --algos vlog dqn     # a subset, in this order
     python benchmarks/throughput.py --rounds 4           # round-robin chunks on a busy machine
+    python benchmarks/throughput.py --env maze --algos vlog baseline   # last line: vlog maze env steps/s: X
 """
 
 from __future__ import annotations
@@ -42,8 +44,9 @@ from tqdm import tqdm
 
 import sb3_vlog.envs  # noqa: F401  (registers the env ids)
 from sb3_vlog import VLOGDQN, BaselineDQN, MinAtarCNN
+from sb3_vlog.experiments.algos import env_defaults
 
-ENV_ID = "sb3_vlog/NoisyMinAtar-Breakout-v0"
+ENV_IDS = {"minatar": "sb3_vlog/NoisyMinAtar-Breakout-v0", "maze": "sb3_vlog/Maze-v0"}
 EXECUTOR_KEY = "observation"
 ALGOS = ("dqn", "vlog", "baseline", "dqn-plain")
 DEFAULT_ALGOS = ("dqn", "vlog", "baseline")
@@ -159,13 +162,21 @@ def common_settings(args: argparse.Namespace) -> dict[str, Any]:
 def make_model(algo: str, args: argparse.Namespace) -> BaseAlgorithm:
     """One freshly built algorithm on a fresh env."""
     settings = common_settings(args)
+    env_id = ENV_IDS[args.env]
     if algo in ("dqn", "dqn-plain"):
-        frames = ExecutorOnly(gym.make(ENV_ID))
+        frames = ExecutorOnly(gym.make(env_id))
+        if args.env == "maze":
+            # the maze's 2-layer MLP encoder and the [256, 256] head, on the executor position
+            mlp_kwargs = dict(net_arch=[256, 256, 256, 256])
+            return DQN("MlpPolicy", frames, policy_kwargs=mlp_kwargs, **settings)
         extractor = MinAtarCNN if algo == "dqn" else PlainMinAtarCNN
         policy_kwargs = dict(features_extractor_class=extractor, net_arch=[256, 256])
         return DQN("CnnPolicy", frames, policy_kwargs=policy_kwargs, **settings)
-    env = gym.make(ENV_ID)
-    policy_kwargs = dict(features_extractor_class=MinAtarCNN, hidden_size=256)
+    env = gym.make(env_id)
+    if args.env == "maze":
+        policy_kwargs = dict(env_defaults(env_id))
+    else:
+        policy_kwargs = dict(features_extractor_class=MinAtarCNN, hidden_size=256)
     if algo == "vlog":
         return VLOGDQN("MultiInputPolicy", env, policy_kwargs=policy_kwargs, **settings)
     if algo == "baseline":
@@ -207,6 +218,12 @@ class TimedRun:
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument(
+        "--env",
+        choices=sorted(ENV_IDS),
+        default="minatar",
+        help="noisy MinAtar Breakout (the CNN) or the 10x10 maze (the 2-layer MLP)",
+    )
     parser.add_argument("--steps", type=int, default=4_000, help="timed env steps per algorithm, after the warm-up")
     parser.add_argument("--warmup", type=int, default=2_000, help="random-action env steps first (learning_starts)")
     parser.add_argument("--buffer-size", type=int, default=100_000, help="replay-buffer size of every algorithm")
@@ -252,7 +269,7 @@ def main(argv: list[str] | None = None) -> dict[str, Throughput]:
     args = parse_args(argv)
     th.set_num_threads(args.threads)
     print(
-        f"{ENV_ID}, device={args.device}, torch threads={args.threads}, warm-up {args.warmup:,} steps, "
+        f"{ENV_IDS[args.env]}, device={args.device}, torch threads={args.threads}, warm-up {args.warmup:,} steps, "
         f"timed {args.steps:,} steps in {args.rounds} round(s), batch 128, train_freq 4, buffer {args.buffer_size:,}"
     )
     runs = {algo: TimedRun(algo, args) for algo in args.algos}
@@ -268,6 +285,8 @@ def main(argv: list[str] | None = None) -> dict[str, Throughput]:
         print(f"vlog/dqn(plain CNN) speed ratio: {results['vlog'].wall / results['dqn-plain'].wall:.2f}")
     if "vlog" in results and "dqn" in results:
         print(f"vlog/dqn speed ratio: {results['vlog'].wall / results['dqn'].wall:.2f}")
+    if args.env == "maze" and "vlog" in results:
+        print(f"vlog maze env steps/s: {results['vlog'].wall:.1f}")
     return results
 
 

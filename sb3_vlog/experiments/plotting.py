@@ -23,6 +23,15 @@ class RunCurve:
     timesteps: np.ndarray
     mean_returns: np.ndarray
     success_rates: np.ndarray | None
+    eps_success_rates: np.ndarray | None = None
+
+    @property
+    def model_path(self) -> Path | None:
+        """The final model, else the last checkpoint's (a run still going or cut short), else None."""
+        for path in (self.run_dir / "model.zip", self.run_dir / "checkpoint" / "model.zip"):
+            if path.is_file():
+                return path
+        return None
 
 
 def find_runs(paths: Iterable[str | Path]) -> list[RunCurve]:
@@ -44,6 +53,7 @@ def find_runs(paths: Iterable[str | Path]) -> list[RunCurve]:
             config = json.loads(config_path.read_text())
             data = np.load(evaluations)
             successes = data["successes"] if "successes" in data.files and data["successes"].size else None
+            eps = data["eps_successes"] if "eps_successes" in data.files and data["eps_successes"].size else None
             runs.append(
                 RunCurve(
                     run_dir=run_dir,
@@ -53,6 +63,7 @@ def find_runs(paths: Iterable[str | Path]) -> list[RunCurve]:
                     timesteps=data["timesteps"],
                     mean_returns=data["results"].mean(axis=1),
                     success_rates=successes.mean(axis=1) if successes is not None else None,
+                    eps_success_rates=eps.mean(axis=1) if eps is not None else None,
                 )
             )
     if not runs:
@@ -76,7 +87,8 @@ def plot_learning_curves(
 
     :param runs: runs from :func:`find_runs`
     :param out_dir: where to write ``<env>_<metric>.png``
-    :param metric: ``"return"`` or ``"success"`` (envs that report ``is_success``)
+    :param metric: ``"return"``, ``"success"`` (greedy episodes of envs that report ``is_success``)
+        or ``"eps_success"`` (the epsilon-greedy episodes)
     :param normalize_by: a method whose final mean return divides every curve (the paper's
         Fig. 3B uses ``"oracle"``)
     :return: the written files
@@ -102,17 +114,20 @@ def plot_learning_curves(
                 raise ValueError(f"cannot normalise {env_id} by {normalize_by!r}: its final mean return is 0.")
         fig, ax = plt.subplots(figsize=(6, 4))
         for algo, algo_runs in sorted(methods.items()):
-            if metric == "success":
-                if any(r.success_rates is None for r in algo_runs):
-                    raise ValueError(f"{env_id} runs of {algo} have no success rate; use --metric return.")
-                curves = [r.success_rates for r in algo_runs]  # type: ignore[misc]
+            if metric in ("success", "eps_success"):
+                rates = [r.success_rates if metric == "success" else r.eps_success_rates for r in algo_runs]
+                if any(rate is None for rate in rates):
+                    raise ValueError(f"{env_id} runs of {algo} have no {metric.replace('_', ' ')} rate; use --metric return.")
+                curves = rates
             else:
                 curves = [r.mean_returns / scale for r in algo_runs]
             mean, sem = mean_sem(curves)  # type: ignore[arg-type]
             steps = algo_runs[0].timesteps[: len(mean)]
             ax.plot(steps, mean, label=f"{algo} (n={len(algo_runs)})")
             ax.fill_between(steps, mean - sem, mean + sem, alpha=0.25)
-        ylabel = {"success": "success rate", "return": "return"}[metric]
+        ylabel = {"success": "success rate (greedy)", "eps_success": "success rate (epsilon-greedy)", "return": "return"}[
+            metric
+        ]
         if normalize_by is not None and metric == "return":
             ylabel = f"return / final return of {normalize_by}"
         ax.set(xlabel="env steps", ylabel=ylabel, title=env_id)
@@ -125,13 +140,42 @@ def plot_learning_curves(
     return written
 
 
-def maze_latents(model: object, noise_draws: int = 20, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+def wall_separated_block(cells: np.ndarray) -> list[tuple[int, int]]:
+    """
+    The 2x2 block of Fig. 2D: two cells on the left and two on the right of one wall, each pair
+    connected vertically, no opening across the wall, and the largest smallest gap in distance to
+    the goal between a left and a right cell. Returned left column first, top to bottom.
+    """
+    from sb3_vlog.envs.maze import EAST, GOAL, NORTH, SOUTH, WEST, goal_distances
+
+    dist = goal_distances(cells, GOAL)
+    width, height = cells.shape
+    best: tuple[int, list[tuple[int, int]]] | None = None
+    for x in range(width - 1):
+        for y in range(height - 1):
+            left, right = [(x, y), (x, y + 1)], [(x + 1, y), (x + 1, y + 1)]
+            walled = not any(cells[cx, cy] & EAST for cx, cy in left) and not any(
+                cells[cx + 1, cy] & WEST for cx, cy in left
+            )  # no opening on either side of the wall
+            joined = all(cells[c[0], c[1]] & SOUTH or cells[c[0], c[1] + 1] & NORTH for c in (left[0], right[0]))
+            if not (walled and joined):
+                continue
+            gap = int(min(abs(dist[a] - dist[b]) for a in left for b in right))
+            if best is None or gap > best[0]:
+                best = (gap, left + right)
+    if best is None:
+        raise ValueError("no 2x2 block split by a wall in this maze.")
+    return best[1]
+
+
+def maze_latents(model: object, noise_draws: int = 20, seed: int = 0, return_cells: bool = False) -> tuple[np.ndarray, ...]:
     """
     The latent of executor observations over every maze cell (``noise_draws`` noisy readings each).
 
     VLOG methods give the prior mean of z; the deterministic methods their latent layer.
 
-    :return: the latents (n, d) and each one's distance to the goal (n,)
+    :param return_cells: also return each reading's cell, (n, 2) ints
+    :return: the latents (n, d) and each one's distance to the goal (n,) (and the cells)
     """
     from sb3_vlog.envs.maze import GOAL, MAZE_CELLS, goal_distances
 
@@ -146,6 +190,8 @@ def maze_latents(model: object, noise_draws: int = 20, seed: int = 0) -> tuple[n
         net = policy.q_net
         z = net.prior(obs).mean if hasattr(net, "prior") else net.latent(net.encode(obs, net.input_keys, net.encoder))
     dist = distances[cells[:, 0].astype(int), cells[:, 1].astype(int)]
+    if return_cells:
+        return z.cpu().numpy(), dist, cells.astype(int)
     return z.cpu().numpy(), dist
 
 
@@ -166,25 +212,45 @@ def plot_maze_pca(runs: list[RunCurve], out_dir: str | Path) -> list[Path]:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from sb3_vlog.envs.maze import GOAL, MAZE_CELLS, goal_distances
     from sb3_vlog.experiments.algos import get_method
 
     maze_runs: dict[str, RunCurve] = {}
     for run in sorted(runs, key=lambda r: r.seed):
-        if "Maze" in run.env_id and (run.run_dir / "model.zip").exists() and run.algo not in maze_runs:
+        if "Maze" in run.env_id and run.model_path is not None and run.algo not in maze_runs:
             if run.algo == "oracle":
                 continue  # it needs the oracle to act: no executor-only latent
             maze_runs[run.algo] = run
     if not maze_runs:
         raise ValueError("no maze runs with a saved model.zip: the PCA needs trained maze models.")
+    block = wall_separated_block(MAZE_CELLS)
+    distances = goal_distances(MAZE_CELLS, GOAL)
+    markers = ["^", "v", "s", "D"]
     fig, axes = plt.subplots(
         1, len(maze_runs), figsize=(4.2 * len(maze_runs) + 1, 3.6), squeeze=False, constrained_layout=True
     )
     for ax, (algo, run) in zip(axes[0], sorted(maze_runs.items()), strict=True):
-        model = get_method(algo).algo_class.load(run.run_dir / "model.zip", device="cpu")
-        z, dist = maze_latents(model)
+        model = get_method(algo).algo_class.load(run.model_path, device="cpu")
+        z, dist, cells = maze_latents(model, return_cells=True)
         xy = pca_2d(z)
         points = ax.scatter(xy[:, 0], xy[:, 1], c=dist, cmap="viridis", s=4)
-        ax.set(title=f"{algo} (seed {run.seed})", xlabel="PC 1", ylabel="PC 2")
+        # the four cells of Fig. 2D: close in (x, y), split by a wall, far apart in distance to the goal
+        for marker, (cx, cy) in zip(markers, block, strict=True):
+            here = (cells[:, 0] == cx) & (cells[:, 1] == cy)
+            side = "left" if cx == min(c[0] for c in block) else "right"
+            ax.scatter(
+                xy[here, 0],
+                xy[here, 1],
+                marker=marker,
+                s=28,
+                facecolors="none",
+                edgecolors="red" if side == "left" else "black",
+                linewidths=1.0,
+                label=f"({cx}, {cy}) {side}, d={distances[cx, cy]}",
+            )
+        steps = "" if (run.run_dir / "model.zip").is_file() else " (last checkpoint)"
+        ax.set(title=f"{algo} (seed {run.seed}){steps}", xlabel="PC 1", ylabel="PC 2")
+        ax.legend(fontsize=7, loc="best", framealpha=0.8)
     fig.colorbar(points, ax=axes[0].tolist(), label="distance to goal")
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)

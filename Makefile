@@ -31,9 +31,9 @@ pytest: setup
 # the README's test command: lint, types, the docs build (warnings are errors) and the tests
 test: lint type docs pytest
 
-# the README's main job: a short VLOG-vs-Baseline comparison on the paper's maze (prints results, writes PNGs)
+# the README's main job: VLOG against its comparisons on the oracle-hint bandit, 8 seeds (prints a table, writes a PNG)
 main: setup
-	$(PY) benchmarks/maze.py --seeds 1 --steps 50000 --learning-starts 10000 --eval-episodes 3 --algos vlog baseline --out runs/maze
+	$(PY) benchmarks/hint_bandit.py --seeds 8 --out runs/hint_bandit
 
 benchmarks: setup
 	$(PY) benchmarks/memory.py

@@ -79,3 +79,13 @@ def test_rounds_time_every_step_after_the_warm_up() -> None:
     assert 128 + 30 <= run.model.num_timesteps <= 128 + 30 + 3 * 3
     assert run.timer.timed_steps == run.model.num_timesteps - 128
     assert run.throughput().wall > 0
+
+
+def test_maze_run_prints_the_maze_figure_last() -> None:
+    args = ["--env", "maze", "--steps", "24", "--warmup", "128", "--buffer-size", "500", "--algos", "vlog", "baseline", "dqn"]
+    out = subprocess.run([sys.executable, str(SCRIPT), *args], capture_output=True, text=True, check=True, timeout=300)
+    lines = out.stdout.strip().splitlines()
+    assert lines[0].startswith("sb3_vlog/Maze-v0")
+    vlog = next(float(m.group(1)) for line in lines if (m := re.match(r"^VLOGDQN\s+([0-9.]+) env steps/s", line)))
+    last = re.fullmatch(r"vlog maze env steps/s: ([0-9.]+)", lines[-1])
+    assert last and float(last.group(1)) == pytest.approx(vlog, abs=0.06)

@@ -1,0 +1,43 @@
+"""The main job (benchmarks/hint_bandit.py) and the maze benchmark's report, on tiny budgets."""
+
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def test_hint_bandit_main_job_prints_the_table_and_writes_the_figure(tmp_path: Path) -> None:
+    args = ["--seeds", "2", "--steps", "300", "--algos", "vlog", "baseline", "--eval-episodes", "20", "--out", str(tmp_path)]
+    out = subprocess.run(
+        [sys.executable, str(ROOT / "benchmarks" / "hint_bandit.py"), *args],
+        capture_output=True,
+        text=True,
+        check=True,
+        timeout=600,
+    ).stdout
+    for algo in ("vlog", "baseline"):
+        row = re.search(rf"^{algo}\s+([0-9.]+) ± ([0-9.]+)\s", out, re.MULTILINE)
+        assert row, out
+        assert 0.0 <= float(row.group(1)) <= 1.0
+    assert "VLOG - best method that acts without the oracle (baseline):" in out
+    assert (tmp_path / "sb3_vlog_OracleHintBandit-v0_success.png").stat().st_size > 1000
+
+
+def test_maze_benchmark_runs_in_parallel_and_reports(tmp_path: Path) -> None:
+    script = str(ROOT / "benchmarks" / "maze.py")
+    common = ["--out", str(tmp_path), "--max-episode-steps", "50"]
+    args = ["--seeds", "1", "--steps", "600", "--algos", "vlog", "baseline", "--eval-episodes", "2", "--jobs", "2"]
+    out = subprocess.run(
+        [sys.executable, script, *args, *common, "--learning-starts", "200", "--hp", "policy_kwargs.hidden_size=16"],
+        capture_output=True,
+        text=True,
+        check=True,
+        timeout=600,
+    ).stdout
+    assert re.search(r"^vlog\s+1\s+600-600\s", out, re.MULTILINE), out
+    for name in ("sb3_vlog_Maze-v0_success.png", "sb3_vlog_Maze-v0_eps_success.png", "maze_latent_pca.png"):
+        assert (tmp_path / name).stat().st_size > 1000, name
+    report = subprocess.run([sys.executable, script, "--report", *common], capture_output=True, text=True, check=True)
+    assert re.search(r"^baseline\s+1\s", report.stdout, re.MULTILINE)

@@ -85,7 +85,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     plot.add_argument("dirs", nargs="+", help="run directories or their parents")
     plot.add_argument("--out", default="plots", help="where to write the PNG files")
-    plot.add_argument("--metric", choices=["return", "success"], default="return")
+    plot.add_argument(
+        "--metric",
+        choices=["return", "success", "eps_success"],
+        default="return",
+        help="evaluation return, greedy success rate or epsilon-greedy success rate (default return)",
+    )
     plot.add_argument("--normalize-by", default=None, help="divide returns by this method's final return (e.g. oracle)")
     plot.add_argument("--pca", action="store_true", help="also draw the maze latent PCA (needs maze runs' model.zip)")
     plot.set_defaults(func=_plot)

@@ -34,13 +34,17 @@ class SuphxDQN(BaselineDQN):
     ``g = max(1 - 1.5 t / T, 0)`` (t = env steps so far, T = the ``learn`` budget). Each sampled
     transition uses the same ``delta`` for x_hat and x_hat'.
 
-    Acting: rollouts during ``learn`` see the faded oracle (a fresh gate at the current ``g`` each
-    step, so after 2/3 of training they see none), while :meth:`predict` (evaluation,
-    deployment) feeds zeros in place of the oracle and never reads it.
+    Acting: zeros in place of the oracle, in rollouts as in :meth:`predict` (evaluation,
+    deployment), as the paper's authors do; the oracle is only read by the gradient steps. With
+    ``rollout_oracle=True`` rollouts during ``learn`` see the faded oracle instead (a fresh gate
+    at the current ``g`` each step, so after 2/3 of training they see none); :meth:`predict`
+    still never reads it.
 
     :param policy: ``"MultiInputPolicy"`` or a policy class
     :param env: the environment (Dict observations: executor keys + ``oracle_keys``)
     :param fade_fraction: fraction of training after which the oracle is fully dropped (2/3)
+    :param rollout_oracle: let training rollouts act on the faded oracle (default ``False``: zeros,
+        the paper's behaviour)
     :param kwargs: the DQN hyperparameters with the paper's defaults, see
         :class:`~sb3_vlog.common.base.OracleDQNBase`
     """
@@ -53,12 +57,14 @@ class SuphxDQN(BaselineDQN):
         policy: str | type[SuphxPolicy],
         env: GymEnv | str,
         fade_fraction: float = 2.0 / 3.0,
+        rollout_oracle: bool = False,
         _init_setup_model: bool = True,
         **kwargs: Any,
     ) -> None:
         if not 0 < fade_fraction <= 1:
             raise ValueError(f"fade_fraction must be in (0, 1], got {fade_fraction}.")
         self.fade_fraction = fade_fraction
+        self.rollout_oracle = rollout_oracle
         super().__init__(policy, env, _init_setup_model=_init_setup_model, **kwargs)
 
     @property
@@ -73,6 +79,8 @@ class SuphxDQN(BaselineDQN):
         }
 
     def _sample_action(self, learning_starts: int, action_noise: Any = None, n_envs: int = 1) -> tuple[np.ndarray, np.ndarray]:
+        if not getattr(self, "rollout_oracle", False):  # the paper: zeros for the oracle when acting
+            return super()._sample_action(learning_starts, action_noise, n_envs)
         self.policy.oracle_keep_prob = self.keep_probability  # rollouts see the faded oracle
         try:
             return super()._sample_action(learning_starts, action_noise, n_envs)

@@ -157,6 +157,25 @@ def test_suphx_actions_ignore_the_oracle_at_the_end() -> None:
     np.testing.assert_array_equal(plain, model.predict({"observation": executor, "oracle": oracle_a}, deterministic=True)[0])
 
 
+@pytest.mark.parametrize("rollout_oracle", [False, True])
+def test_suphx_rollouts_act_on_zeros_unless_asked_for_the_faded_oracle(rollout_oracle: bool) -> None:
+    model = SuphxDQN("MultiInputPolicy", toy(), rollout_oracle=rollout_oracle, **{**SMALL, "learning_starts": 0})
+    model.exploration_rate = 0.0  # greedy rollout actions
+    model._setup_learn(1_000)  # g = 1 at the start of training: the faded oracle is all there
+    rng = np.random.default_rng(1)
+    executor = rng.normal(size=(64, 8)).astype(np.float32)
+    actions = []
+    for oracle in (rng.normal(size=(64, 4)).astype(np.float32) * 10, rng.normal(size=(64, 4)).astype(np.float32) * 10):
+        model._last_obs = {"observation": executor, "oracle": oracle}  # type: ignore[assignment]
+        actions.append(model._sample_action(learning_starts=0, n_envs=64)[0])
+    plain, _ = model.predict({"observation": executor}, deterministic=True)
+    if rollout_oracle:
+        assert (actions[0] != actions[1]).any()  # the rollout read the oracle
+    else:
+        np.testing.assert_array_equal(actions[0], actions[1])  # zeros in its place, as predict()
+        np.testing.assert_array_equal(actions[0], plain)
+
+
 # -------------------------------------------------------------------------------------------- OPD
 @pytest.fixture(scope="module")
 def teacher() -> OracleDQN:

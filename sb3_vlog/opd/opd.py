@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import os
 from typing import Any
 
@@ -54,12 +55,16 @@ class OPDDQN(BaselineDQN):
         self.teacher_net: DeterministicQNetwork | None = None
         self._pending_teacher = teacher
         super().__init__(policy, env, _init_setup_model=_init_setup_model, **kwargs)
-        if teacher is not None and _init_setup_model:
-            self.set_teacher(teacher)
+
+    def _setup_model(self) -> None:
+        super()._setup_model()
+        if self._pending_teacher is not None:  # given to the constructor, set once the networks exist
+            self.set_teacher(self._pending_teacher)
 
     def set_teacher(self, teacher: TeacherLike) -> None:
         """
-        Use ``teacher`` (an ``OracleDQN`` or a path to one) as the frozen teacher.
+        Use ``teacher`` (an ``OracleDQN`` or a path to one) as the frozen teacher. The student
+        keeps a frozen copy of the teacher's network: the model passed in is left as it was.
 
         :raises ValueError: if it is not an OracleDQN, or its spaces or oracle keys differ from the student's
         """
@@ -78,7 +83,7 @@ class OPDDQN(BaselineDQN):
                 f"teacher {teacher.observation_space} / {teacher.oracle_keys}, "
                 f"student {self.observation_space} / {self.oracle_keys}."
             )
-        net = teacher.q_net.to(self.device)
+        net = copy.deepcopy(teacher.q_net).to(self.device)
         net.set_training_mode(False)
         net.requires_grad_(False)
         self.teacher_net = net

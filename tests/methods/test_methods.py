@@ -210,6 +210,21 @@ def test_opd_distillation_term_and_frozen_teacher(teacher: OracleDQN) -> None:
     assert all(p.grad is None and not p.requires_grad for p in student.teacher_net.parameters())
 
 
+def test_opd_keeps_the_teacher_without_init_setup_and_leaves_the_callers_model_alone(teacher: OracleDQN) -> None:
+    grads_before = [p.requires_grad for p in teacher.q_net.parameters()]
+    training_before = teacher.q_net.training
+    late = OPDDQN("MultiInputPolicy", toy(), teacher=teacher, _init_setup_model=False, **SMALL)
+    late._setup_model()
+    assert late.teacher_net is not None  # the constructor's teacher is not dropped
+    assert late.teacher_net is not teacher.q_net  # a frozen copy, not the caller's network
+    assert [p.requires_grad for p in teacher.q_net.parameters()] == grads_before
+    assert teacher.q_net.training == training_before
+    data = batch(late)
+    q_t = teacher.q_net.q_values(data.observations).gather(1, data.actions)
+    q_copy = late.teacher_net.q_values(data.observations).gather(1, data.actions)
+    th.testing.assert_close(q_copy, q_t)
+
+
 def test_opd_teacher_errors(tmp_path: Path, teacher: OracleDQN) -> None:
     with pytest.raises(ValueError, match="must be an OracleDQN"):
         OPDDQN("MultiInputPolicy", toy(), teacher=BaselineDQN("MultiInputPolicy", toy(), **SMALL), **SMALL)

@@ -98,16 +98,25 @@ class AdaptiveBeta(nn.Module):
     :param beta_init: initial beta (1e-5 in the paper)
     :param target_kl: KL target (50 in every task of the paper); ``None`` keeps beta fixed
     :param learning_rate: learning rate of beta's Adam (the paper: the same as the networks')
+    :param device: where log_beta lives (its optimizer is built on it, after the parameter exists there)
     """
 
-    def __init__(self, beta_init: float = 1e-5, target_kl: float | None = 50.0, learning_rate: float = 1e-4) -> None:
+    def __init__(
+        self,
+        beta_init: float = 1e-5,
+        target_kl: float | None = 50.0,
+        learning_rate: float = 1e-4,
+        device: th.device | str = "cpu",
+    ) -> None:
         super().__init__()
         if not (beta_init > 0 and math.isfinite(beta_init)):
             raise ValueError(f"beta_init must be finite and > 0 (beta = exp(log_beta)), got {beta_init}.")
         if target_kl is not None and not (target_kl > 0 and math.isfinite(target_kl)):
             raise ValueError(f"target_kl must be finite and > 0, or None (fixed beta), got {target_kl}.")
         self.target_kl = target_kl
-        self.log_beta = nn.Parameter(th.tensor(math.log(beta_init), dtype=th.float32), requires_grad=target_kl is not None)
+        self.log_beta = nn.Parameter(
+            th.tensor(math.log(beta_init), dtype=th.float32, device=device), requires_grad=target_kl is not None
+        )
         self.optimizer: th.optim.Optimizer | None = (
             th.optim.Adam([self.log_beta], lr=learning_rate) if target_kl is not None else None
         )
@@ -140,9 +149,3 @@ class AdaptiveBeta(nn.Module):
             return
         self.log_beta.grad = -self.gap(kl.to(self.log_beta.device)).reshape(self.log_beta.shape)
         self.optimizer.step()
-
-    def set_learning_rate(self, learning_rate: float) -> None:
-        """Follow the networks' learning-rate schedule."""
-        if self.optimizer is not None:
-            for group in self.optimizer.param_groups:
-                group["lr"] = learning_rate

@@ -28,7 +28,27 @@ class VLOGMixin:
     device: th.device
 
     def _setup_beta(self) -> None:
-        self.beta_coef = AdaptiveBeta(self.beta_init, self.target_kl, learning_rate=self.lr_schedule(1)).to(self.device)
+        self.beta_coef = AdaptiveBeta(self.beta_init, self.target_kl, learning_rate=self.lr_schedule(1), device=self.device)
+
+    def set_parameters(
+        self,
+        load_path_or_dict: str | dict[str, dict],
+        exact_match: bool = True,
+        device: th.device | str = "auto",
+    ) -> None:
+        """
+        SB3's ``set_parameters``, where beta may change kind on load: a save with an adaptive beta
+        loaded with ``target_kl=None`` keeps its beta and drops beta's optimizer state; a save with
+        a fixed beta loaded with a ``target_kl`` starts beta's optimizer afresh.
+        """
+        if isinstance(load_path_or_dict, dict):
+            params = dict(load_path_or_dict)
+            if self.beta_coef.optimizer is None:
+                params.pop("beta_coef.optimizer", None)
+            elif "beta_coef.optimizer" not in params and "beta_coef" in params:
+                params["beta_coef.optimizer"] = self.beta_coef.optimizer.state_dict()
+            load_path_or_dict = params
+        super().set_parameters(load_path_or_dict, exact_match=exact_match, device=device)  # type: ignore[misc]
 
     @property
     def beta(self) -> float:

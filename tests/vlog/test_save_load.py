@@ -84,3 +84,26 @@ def test_masked_model_round_trip(tmp_path: Path) -> None:
     loaded = VLOGDQN.load(tmp_path / "masked.zip", env=MaskedHintEnv())
     assert loaded.use_action_masks
     loaded.learn(100, reset_num_timesteps=False)  # MaskedHintEnv raises on an invalid action
+
+
+def test_beta_can_change_kind_on_load(tmp_path: Path) -> None:
+    adaptive = make()
+    adaptive.learn(200)
+    adaptive.save(tmp_path / "adaptive")
+    fixed = VLOGDQN.load(tmp_path / "adaptive", env=OracleHintBandit(**TOY), target_kl=None)
+    assert fixed.beta == pytest.approx(adaptive.beta) and fixed.beta_coef.optimizer is None
+    before = fixed.beta
+    fixed.learn(100, reset_num_timesteps=False)
+    assert fixed.beta == before  # now fixed
+    fixed.save(tmp_path / "fixed")
+    again = VLOGDQN.load(tmp_path / "fixed", env=OracleHintBandit(**TOY), target_kl=50.0)
+    assert again.beta == pytest.approx(before) and again.beta_coef.optimizer is not None
+    again.learn(100, reset_num_timesteps=False)
+    assert again.beta != before  # adaptive again, its optimizer started afresh
+
+
+def test_beta_lives_on_the_model_device() -> None:
+    model = make()
+    assert model.beta_coef.log_beta.device == model.device
+    group = model.beta_coef.optimizer.param_groups[0]["params"]
+    assert group[0] is model.beta_coef.log_beta

@@ -80,6 +80,21 @@ def warn_input_scale(observation_space: spaces.Dict, owner: str, normalize_image
     return keys
 
 
+_FUSED_ADAM: dict[str, bool] = {}
+
+
+def fused_adam_supported(device: th.device | str) -> bool:
+    """Whether ``torch.optim.Adam(..., fused=True)`` can run on ``device`` with the installed torch."""
+    kind = th.device(device).type
+    if kind not in _FUSED_ADAM:
+        try:
+            th.optim.Adam([th.zeros(1, device=kind, requires_grad=True)], fused=True)
+            _FUSED_ADAM[kind] = True
+        except (RuntimeError, ValueError, TypeError):
+            _FUSED_ADAM[kind] = False
+    return _FUSED_ADAM[kind]
+
+
 class OracleQNetwork(BaseModel):
     """
     One set of weights (online or target) of an oracle-guided Q network.
@@ -280,10 +295,15 @@ class OracleQPolicy(BasePolicy):
     def _optimizer_build_kwargs(self) -> dict[str, Any]:
         """
         ``optimizer_kwargs``, with Adam's fused implementation unless they choose one (``fused``
-        or ``foreach``): the same update, in one kernel call instead of one per parameter tensor.
+        or ``foreach``) or the installed torch has none for this device (CPU: torch >= 2.4): the
+        same update, in one kernel call instead of one per parameter tensor.
         """
         kwargs = dict(self.optimizer_kwargs)
-        if self.optimizer_class in (th.optim.Adam, th.optim.AdamW) and not {"fused", "foreach"} & kwargs.keys():
+        if (
+            self.optimizer_class in (th.optim.Adam, th.optim.AdamW)
+            and not {"fused", "foreach"} & kwargs.keys()
+            and fused_adam_supported(self.device)
+        ):
             kwargs["fused"] = True
         return kwargs
 

@@ -112,3 +112,16 @@ def test_beta_update_is_the_autograd_step_on_its_loss(kl: float) -> None:
         assert fast.log_beta.item() == pytest.approx(ref.log_beta.item(), abs=1e-7)
         assert fast.log_beta.grad is not None and ref.log_beta.grad is not None
         assert fast.log_beta.grad.item() == pytest.approx(ref.log_beta.grad.item(), abs=1e-7)
+
+
+def test_fused_adam_only_where_the_installed_torch_has_it(monkeypatch) -> None:
+    from sb3_vlog import VLOGDQN
+    from sb3_vlog.common import policies
+    from sb3_vlog.envs.toy import OracleHintBandit
+
+    monkeypatch.setattr(policies, "_FUSED_ADAM", {"cpu": False})  # as on torch < 2.4, which has no fused CPU Adam
+    plain = VLOGDQN("MultiInputPolicy", OracleHintBandit(), policy_kwargs=dict(hidden_size=8), device="cpu")
+    assert not plain.policy.optimizer.defaults["fused"]
+    monkeypatch.setattr(policies, "_FUSED_ADAM", {})
+    fused = VLOGDQN("MultiInputPolicy", OracleHintBandit(), policy_kwargs=dict(hidden_size=8), device="cpu")
+    assert fused.policy.optimizer.defaults["fused"] == policies.fused_adam_supported("cpu")

@@ -41,3 +41,37 @@ def test_maze_benchmark_runs_in_parallel_and_reports(tmp_path: Path) -> None:
         assert (tmp_path / name).stat().st_size > 1000, name
     report = subprocess.run([sys.executable, script, "--report", *common], capture_output=True, text=True, check=True)
     assert re.search(r"^baseline\s+1\s", report.stdout, re.MULTILINE)
+    check = subprocess.run(
+        [
+            sys.executable,
+            str(ROOT / "benchmarks" / "maze_policy_check.py"),
+            str(tmp_path / "vlog" / "seed_0"),
+            str(tmp_path / "baseline" / "seed_0"),
+        ],
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout
+    fractions = [float(v) for v in re.findall(r"^  (?:prior mean|executor)\s+([0-9.]+) of the readings$", check, re.MULTILINE)]
+    assert len(fractions) == 2 and all(0.0 <= f <= 1.0 for f in fractions), check
+    assert "KL(q || p), mean" in check
+
+
+def test_shortest_path_moves_lead_from_the_start_to_the_goal_in_62_steps() -> None:
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("maze_policy_check", ROOT / "benchmarks" / "maze_policy_check.py")
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    from sb3_vlog.envs.maze import GOAL, MAZE_CELLS, START, transition_table
+
+    good, table = module.shortest_path_moves(), transition_table(MAZE_CELLS)
+    cell, steps = START, 0
+    while cell != GOAL:
+        action = int(good[cell].argmax())
+        assert good[cell][action]
+        cell = tuple(int(v) for v in table[cell][action])
+        steps += 1
+    assert steps == 62
+    assert good.any(axis=2).sum() == MAZE_CELLS.size - 1  # every cell but the goal has a move closer

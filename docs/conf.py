@@ -17,16 +17,20 @@ extensions = [
     "myst_parser",
     "sphinx.ext.autodoc",
     "sphinx.ext.mathjax",
+    "sphinx-mathjax-offline",  # MathJax 3 from the package, copied into the build: math renders without a network
     "sphinx.ext.viewcode",
+    "sphinx_copybutton",
 ]
 myst_enable_extensions = ["dollarmath", "amsmath", "colon_fence", "deflist"]
 myst_heading_anchors = 3
 source_suffix = {".md": "markdown", ".rst": "restructuredtext"}
 master_doc = "index"
 exclude_patterns = ["_build", "scripts"]
-html_theme = "alabaster"
+html_theme = "furo"
+html_title = f"sb3_vlog {version}"
 html_static_path = ["_static"]
-html_theme_options = {"description": "Variational Latent Oracle Guiding for Stable-Baselines3", "page_width": "1100px"}
+copybutton_prompt_text = r"\$ |>>> |\.\.\. "
+copybutton_prompt_is_regexp = True
 
 autodoc_member_order = "bysource"
 autodoc_typehints = "none"

@@ -36,3 +36,22 @@ def test_code_blocks_run(page: Path, tmp_path: Path, monkeypatch: pytest.MonkeyP
     for i, block in enumerate(python_blocks(page)):
         code = compile(block, f"{page.relative_to(ROOT)} [python block {i + 1}]", "exec")
         exec(code, namespace)
+
+
+def test_math_renders_offline_with_a_local_mathjax(tmp_path: Path) -> None:
+    import subprocess
+    import sys
+
+    docs = Path(__file__).resolve().parents[1] / "docs"
+    page = docs / "guide" / "vlog_method.md"
+    subprocess.run(
+        [sys.executable, "-m", "sphinx", "-q", "-b", "html", str(docs), str(tmp_path), str(page)],
+        check=True,
+        capture_output=True,
+        timeout=600,
+    )
+    html = (tmp_path / "guide" / "vlog_method.html").read_text()
+    assert 'src="../_static/mathjax/tex-chtml.js"' in html  # MathJax shipped with the build
+    assert "cdn.jsdelivr.net" not in html and "cdnjs" not in html  # and no CDN
+    assert (tmp_path / "_static" / "mathjax" / "tex-chtml.js").stat().st_size > 100_000
+    assert r"\(" in html or "math notranslate" in html  # the page has math for it to render

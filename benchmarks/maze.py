@@ -25,9 +25,10 @@ from pathlib import Path
 
 import numpy as np
 
-from sb3_vlog.experiments.algos import get_method, parse_assignments
+from sb3_vlog.common.settings import parse_assignments
 from sb3_vlog.experiments.parallel import RunRequest, run_many
 from sb3_vlog.experiments.plotting import find_runs, plot_learning_curves, plot_maze_pca
+from sb3_vlog.registry import get_method
 
 MAZE_ID = "sb3_vlog/Maze-v0"
 

@@ -23,7 +23,7 @@ import numpy as np
 import torch as th
 
 from sb3_vlog.envs.maze import GOAL, MAZE_CELLS, goal_distances, transition_table
-from sb3_vlog.experiments.algos import get_method
+from sb3_vlog.registry import get_method
 
 
 def shortest_path_moves() -> np.ndarray:

@@ -44,7 +44,7 @@ from tqdm import tqdm
 
 import sb3_vlog.envs  # noqa: F401  (registers the env ids)
 from sb3_vlog import VLOGDQN, BaselineDQN, MinAtarCNN
-from sb3_vlog.experiments.algos import env_defaults
+from sb3_vlog.registry import env_defaults
 
 ENV_IDS = {"minatar": "sb3_vlog/NoisyMinAtar-Breakout-v0", "maze": "sb3_vlog/Maze-v0"}
 EXECUTOR_KEY = "observation"

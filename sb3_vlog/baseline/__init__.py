@@ -1,4 +1,7 @@
 from sb3_vlog.baseline.baseline import BaselineDQN
 from sb3_vlog.baseline.policies import BaselinePolicy, OraclePolicy, SuphxPolicy
+from sb3_vlog.registry import MethodSpec, register_method
+
+register_method("baseline", MethodSpec(BaselineDQN))
 
 __all__ = ["BaselineDQN", "BaselinePolicy", "OraclePolicy", "SuphxPolicy"]

@@ -7,7 +7,8 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from sb3_vlog.experiments.algos import method_names, parse_assignments
+from sb3_vlog.common.settings import parse_assignments
+from sb3_vlog.registry import method_names
 
 if TYPE_CHECKING:
     from sb3_vlog.experiments.parallel import RunRequest
@@ -130,9 +131,9 @@ def _train(args: argparse.Namespace) -> int:
 
 def _train_requests(args: argparse.Namespace) -> list[RunRequest]:
     """The runs a ``train`` command asks for, checked before anything runs."""
-    from sb3_vlog.experiments.algos import get_method
     from sb3_vlog.experiments.checkpoint import CHECKPOINT_DIR
     from sb3_vlog.experiments.parallel import RunRequest
+    from sb3_vlog.registry import get_method
 
     if args.jobs < 1 or args.threads < 1:
         raise ValueError(f"--jobs and --threads must be >= 1, got {args.jobs} and {args.threads}.")

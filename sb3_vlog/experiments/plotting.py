@@ -213,7 +213,7 @@ def plot_maze_pca(runs: list[RunCurve], out_dir: str | Path) -> list[Path]:
     import matplotlib.pyplot as plt
 
     from sb3_vlog.envs.maze import GOAL, MAZE_CELLS, goal_distances
-    from sb3_vlog.experiments.algos import get_method
+    from sb3_vlog.registry import get_method
 
     maze_runs: dict[str, RunCurve] = {}
     for run in sorted(runs, key=lambda r: r.seed):

@@ -27,7 +27,7 @@ from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.vec_env import DummyVecEnv
 
-from sb3_vlog.experiments.algos import env_defaults, get_method, merge
+from sb3_vlog.common.settings import merge
 from sb3_vlog.experiments.checkpoint import (
     CHECKPOINT_DIR,
     RunCheckpoint,
@@ -38,6 +38,7 @@ from sb3_vlog.experiments.checkpoint import (
 )
 from sb3_vlog.experiments.evaluation import PaperEvalCallback, make_eval_vec_env, paper_eval_freq
 from sb3_vlog.experiments.train_log import TrainStatsLog
+from sb3_vlog.registry import env_defaults, get_method
 
 
 @dataclass
@@ -169,7 +170,7 @@ def run_experiment(
     The replay buffer holds the whole run (``buffer_size = steps``) unless ``hyperparams`` sets it.
 
     :param env_id: a Gymnasium id (``sb3_vlog/...`` ids are registered automatically)
-    :param algo: a method name (see ``sb3_vlog.experiments.algos.METHODS``)
+    :param algo: a method name (see ``sb3_vlog.registry.METHODS``)
     :param seed: seed of the model and the envs (the evaluation envs get ``seed + 10_000 + ...``)
     :param steps: the training budget in env steps
     :param out_dir: where to write the run (see the module docstring); ``None`` writes nothing

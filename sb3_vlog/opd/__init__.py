@@ -1,3 +1,6 @@
 from sb3_vlog.opd.opd import OPDDQN
+from sb3_vlog.registry import MethodSpec, register_method
+
+register_method("opd", MethodSpec(OPDDQN, needs_teacher=True))
 
 __all__ = ["OPDDQN"]

@@ -1,3 +1,6 @@
+from sb3_vlog.registry import MethodSpec, register_method
 from sb3_vlog.suphx.suphx import SuphxDQN, oracle_keep_probability
+
+register_method("suphx", MethodSpec(SuphxDQN))
 
 __all__ = ["SuphxDQN", "oracle_keep_probability"]

@@ -14,7 +14,7 @@ from typing import Any
 
 import optuna
 
-from sb3_vlog.experiments.algos import get_method
+from sb3_vlog.registry import get_method
 
 Sampler = Callable[[optuna.Trial], dict[str, Any]]
 

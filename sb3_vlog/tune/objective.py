@@ -12,7 +12,7 @@ import numpy as np
 import optuna
 from stable_baselines3.common.vec_env import DummyVecEnv
 
-from sb3_vlog.experiments.algos import merge
+from sb3_vlog.common.settings import merge
 from sb3_vlog.experiments.runner import ExperimentResult, default_eval_freq, make_env, run_experiment
 from sb3_vlog.tune.callbacks import TrialEvalCallback
 from sb3_vlog.tune.envs import import_env_modules, register_toy_envs

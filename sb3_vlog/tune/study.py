@@ -30,7 +30,8 @@ from optuna.storages import BaseStorage
 from optuna.storages._heartbeat import BaseHeartbeat, get_heartbeat_thread
 from optuna.trial import FrozenTrial, TrialState
 
-from sb3_vlog.experiments.algos import get_method, parse_assignments
+from sb3_vlog.common.settings import parse_assignments
+from sb3_vlog.registry import get_method
 from sb3_vlog.tune.storage import (
     FAIL_REASON_ATTR,
     PRUNE_REASON_ATTR,
@@ -67,7 +68,7 @@ class RunSpec:
     What each trial trains: a method on an env for ``steps`` env steps, once per seed.
 
     :param env_id: a Gymnasium id (``sb3_vlog/...`` ids are registered automatically)
-    :param algo: a method name (``sb3_vlog.experiments.algos.METHODS``)
+    :param algo: a method name (``sb3_vlog.registry.METHODS``)
     :param steps: env steps per seed
     :param seeds: the seeds each trial runs, one after the other
     :param hyperparams: ``key=value`` overrides of the method's arguments (``policy_kwargs.hidden_size=64``)

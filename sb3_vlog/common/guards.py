@@ -118,3 +118,19 @@ def check_finite_logs(
     where = f"gradient step {step}" + (f" (env step {env_step})" if env_step is not None else "")
     terms = ", ".join(f"{name}={value}" for name, value in bad.items())
     raise FloatingPointError(f"{owner}: training stopped at {where}: non-finite {terms}. {NON_FINITE_HINT}")
+
+
+def check_finite_parameters(module: th.nn.Module, owner: str) -> None:
+    """
+    Refuse a model whose weights hold NaN or infinity (it diverged): its greedy actions would be
+    meaningless (an argmax over NaN is action 0 everywhere).
+
+    :param module: the network (e.g. ``model.policy``)
+    :param owner: what it is, for the message (e.g. the file it was loaded from)
+    :raises FloatingPointError: naming the first non-finite parameter
+    """
+    for name, param in module.named_parameters():
+        if not bool(th.isfinite(param).all()):
+            raise FloatingPointError(
+                f"{owner}: the weights hold NaN/inf (parameter {name!r}): the model diverged in training; retrain it."
+            )

@@ -4,17 +4,41 @@ Sub-commands: ``build-dataset`` (Tenhou logs -> dataset), ``arena`` (matches bet
 ``train`` (offline CQL / BC training, ``sb3_vlog.offline``) and ``accuracy`` (held-out agreement with
 the recorded actions). More sub-commands are added through :data:`SUBCOMMANDS`: each entry is a
 function that receives the group's sub-parser collection and adds one sub-command, setting
-``func`` with ``set_defaults``.
+``func`` with ``set_defaults`` (wrapped by :func:`command`, so that every error is one line and
+exit status 2, see :mod:`sb3_vlog.cli_errors`).
 """
 
 from __future__ import annotations
 
 import argparse
-import sys
+import functools
 import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
+
+from sb3_vlog.cli_errors import run_command
+
+
+def command(name: str, func: Callable[[argparse.Namespace], int]) -> Callable[[argparse.Namespace], int]:
+    """``func`` run with the one-line error style of ``sb3-vlog mahjong NAME`` (exit status 2)."""
+
+    @functools.wraps(func)
+    def run(args: argparse.Namespace) -> int:
+        return run_command(f"sb3-vlog mahjong {name}", func, args)
+
+    return run
+
+
+def _add_trust_module(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--trust-module",
+        action="append",
+        default=[],
+        metavar="NAME",
+        help="a module outside sb3_vlog that a model file may name (its class); by default only sb3_vlog's are imported. "
+        "Model files run code when loaded: load only files you trust.",
+    )
 
 
 def _add_build_dataset(sub: Any) -> None:
@@ -22,32 +46,38 @@ def _add_build_dataset(sub: Any) -> None:
         "build-dataset",
         help="replay Tenhou logs into an offline dataset",
         description="Replay every Tenhou log under LOG_DIR (mjlog XML, plain or gzip, any file name) with pymahjong "
-        "and write a bit-packed, memory-mapped dataset to OUT, with metadata.json and report.txt listing every "
-        "skipped file and why.",
+        "and write a bit-packed, memory-mapped dataset to OUT, with metadata.json (counts, checksums) and report.txt "
+        "listing every skipped entry and why. The dataset is built beside OUT and moved in only when complete: a "
+        "failed or killed build leaves an existing dataset as it was.",
     )
     p.add_argument("log_dir", metavar="LOG_DIR", help="directory of Tenhou logs (searched recursively), or one log file")
     p.add_argument("out", metavar="OUT", help="dataset directory to create")
     p.add_argument("--workers", type=int, default=None, help="replaying processes (default: all cores)")
     p.add_argument("--validation-fraction", type=float, default=0.1, help="share of games in the validation split")
-    p.add_argument("--overwrite", action="store_true", help="replace an existing dataset at OUT")
-    p.set_defaults(func=_run_build_dataset)
+    p.add_argument("--overwrite", action="store_true", help="replace an existing dataset at OUT (only its files; others stay)")
+    p.add_argument(
+        "--max-log-mb",
+        type=float,
+        default=64.0,
+        help="skip logs larger than this many MiB, on disk or decompressed (default 64; a game log is ~0.1 MiB)",
+    )
+    p.set_defaults(func=command("build-dataset", _run_build_dataset))
 
 
 def _run_build_dataset(args: argparse.Namespace) -> int:
     from sb3_vlog.mahjong.builder import build_dataset
     from sb3_vlog.mahjong.dataset import format_report
 
-    try:
-        metadata = build_dataset(
-            args.log_dir,
-            args.out,
-            workers=args.workers,
-            validation_fraction=args.validation_fraction,
-            overwrite=args.overwrite,
-        )
-    except (FileNotFoundError, FileExistsError, ValueError) as err:
-        print(f"sb3-vlog mahjong build-dataset: {err}", file=sys.stderr)
-        return 2
+    if not args.max_log_mb > 0:
+        raise ValueError(f"--max-log-mb must be > 0, got {args.max_log_mb}.")
+    metadata = build_dataset(
+        args.log_dir,
+        args.out,
+        workers=args.workers,
+        validation_fraction=args.validation_fraction,
+        overwrite=args.overwrite,
+        max_log_bytes=max(1, int(args.max_log_mb * (1 << 20))),
+    )
     print(format_report(metadata), end="")
     print(f"written to {Path(args.out).resolve()} (report: report.txt, metadata: metadata.json)")
     return 0
@@ -72,28 +102,29 @@ def _add_arena(sub: Any) -> None:
         help="MODULE:FUNCTION that loads a saved model given its path (default: sb3_vlog's loader when available)",
     )
     p.add_argument("--csv", default=None, help="write the summary to this CSV file (per-match rows go next to it)")
-    p.set_defaults(func=_run_arena)
+    _add_trust_module(p)
+    p.set_defaults(func=command("arena", _run_arena))
 
 
 def _run_arena(args: argparse.Namespace) -> int:
     from sb3_vlog.mahjong.arena import format_summary, run_arena, write_csv
 
     if len(args.players) not in (2, 4):
-        print(f"sb3-vlog mahjong arena: give 2 or 4 players, got {len(args.players)}.", file=sys.stderr)
-        return 2
+        raise ValueError(f"give 2 or 4 players, got {len(args.players)}.")
+    loader: Any = args.loader
+    if loader is None and args.trust_module:
+        from sb3_vlog.offline.models import load_player
+
+        loader = functools.partial(load_player, trusted_modules=tuple(args.trust_module))
     started = time.time()
-    try:
-        result = run_arena(
-            args.players,
-            n_matches=args.matches,
-            hands_per_match=args.hands,
-            workers=args.workers,
-            seed=args.seed,
-            loader=args.loader,
-        )
-    except (FileNotFoundError, ValueError) as err:
-        print(f"sb3-vlog mahjong arena: {err}", file=sys.stderr)
-        return 2
+    result = run_arena(
+        args.players,
+        n_matches=args.matches,
+        hands_per_match=args.hands,
+        workers=args.workers,
+        seed=args.seed,
+        loader=loader,
+    )
     print(format_summary(result))
     print(f"{args.matches} matches in {time.time() - started:.1f} s")
     if args.csv:
@@ -113,13 +144,16 @@ def _add_train(sub: Any) -> None:
         "(logsumexp Q - Q[a])) or by behaviour cloning (cross-entropy + KL / |A| for VLOG). The paper's defaults "
         f"({', '.join(f'{k}={v}' for k, v in OFFLINE_HYPERPARAMS.items())}, MahjongCNN, hidden 1024) are overridden "
         "with --hp. Writes config.json, tb/ (TensorBoard and progress.csv), checkpoints/, model.zip and result.json "
-        "(held-out accuracy) into --out.",
+        "(held-out accuracy) into --out; an existing run there is refused unless --overwrite. A NaN/inf loss, KL or "
+        "beta stops the run with an error (exit status 2).",
     )
     p.add_argument("--dataset", required=True, help="dataset directory (sb3-vlog mahjong build-dataset)")
     p.add_argument("--algo", required=True, choices=["vlog", "vlog-no-oracle", "baseline", "oracle", "suphx", "opd"])
     p.add_argument("--objective", required=True, choices=["cql", "bc"], help="cql (all methods) or bc (not opd)")
     p.add_argument("--steps", type=int, required=True, help="gradient steps (the paper: 2,000,000)")
-    p.add_argument("--out", required=True, help="run directory")
+    p.add_argument("--out", required=True, help="run directory (refused when it holds a run, unless --overwrite)")
+    p.add_argument("--overwrite", action="store_true", help="replace the run in --out (only its files)")
+    p.add_argument("--verify", action="store_true", help="check the dataset's checksums before training")
     p.add_argument("--teacher", default=None, help="a trained OracleDQN .zip (opd only)")
     p.add_argument(
         "--hp",
@@ -143,41 +177,41 @@ def _add_train(sub: Any) -> None:
     p.add_argument("--threads", type=int, default=None, help="torch CPU threads (default: torch's)")
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     p.add_argument("--verbose", type=int, default=0)
-    p.set_defaults(func=_run_train)
+    p.set_defaults(func=command("train", _run_train))
 
 
 def _run_train(args: argparse.Namespace) -> int:
-    from sb3_vlog.experiments.algos import parse_assignments
+    from sb3_vlog.common.settings import parse_assignments
     from sb3_vlog.offline.accuracy import AccuracyReport, format_accuracy
     from sb3_vlog.offline.run import run_offline
 
     if args.threads is not None:
+        if args.threads < 1:
+            raise ValueError(f"--threads must be >= 1, got {args.threads}.")
         import torch
 
         torch.set_num_threads(args.threads)
-    try:
-        result = run_offline(
-            args.dataset,
-            args.algo,
-            args.objective,
-            steps=args.steps,
-            out_dir=args.out,
-            hyperparams=parse_assignments(args.hp),
-            teacher=args.teacher,
-            seed=args.seed,
-            device=args.device,
-            reward_scale=args.reward_scale,
-            augment=not args.no_augment,
-            log_interval=args.log_interval,
-            eval_freq=args.eval_freq,
-            eval_max_records=args.eval_records,
-            checkpoint_freq=args.checkpoint_freq,
-            progress_bar=not args.no_progress,
-            verbose=args.verbose,
-        )
-    except (FileNotFoundError, ValueError) as err:
-        print(f"sb3-vlog mahjong train: {err}", file=sys.stderr)
-        return 2
+    result = run_offline(
+        args.dataset,
+        args.algo,
+        args.objective,
+        steps=args.steps,
+        out_dir=args.out,
+        hyperparams=parse_assignments(args.hp),
+        teacher=args.teacher,
+        seed=args.seed,
+        device=args.device,
+        reward_scale=args.reward_scale,
+        augment=not args.no_augment,
+        log_interval=args.log_interval,
+        eval_freq=args.eval_freq,
+        eval_max_records=args.eval_records,
+        checkpoint_freq=args.checkpoint_freq,
+        progress_bar=not args.no_progress,
+        verbose=args.verbose,
+        overwrite=args.overwrite,
+        verify=args.verify,
+    )
     stats = ", ".join(f"{k} {v:.4g}" for k, v in result.final_stats.items())
     print(f"{args.algo} {args.objective}: {result.steps} gradient steps in {result.wall_time_s:.0f} s; last {stats}")
     if result.accuracy is not None:
@@ -206,27 +240,27 @@ def _add_accuracy(sub: Any) -> None:
     p.add_argument("--device", default="auto")
     p.add_argument("--json", default=None, help="also write the report to this JSON file")
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
-    p.set_defaults(func=_run_accuracy)
+    p.add_argument("--verify", action="store_true", help="check the dataset's checksums first")
+    _add_trust_module(p)
+    p.set_defaults(func=command("accuracy", _run_accuracy))
 
 
 def _run_accuracy(args: argparse.Namespace) -> int:
     import json
 
+    from sb3_vlog.common.guards import check_finite_parameters
     from sb3_vlog.mahjong.dataset import MahjongDataset
     from sb3_vlog.offline.accuracy import evaluate_accuracy, format_accuracy
     from sb3_vlog.offline.models import load_model
 
-    try:
-        model = load_model(args.model, device=args.device)
-        dataset = MahjongDataset(args.dataset, device="cpu")
-        if dataset.n_records(args.split) == 0:
-            raise ValueError(f"the {args.split!r} split of {args.dataset} has no records.")
-        report = evaluate_accuracy(
-            model, dataset, args.split, batch_size=args.batch_size, max_records=args.max_records, progress=not args.no_progress
-        )
-    except (FileNotFoundError, ValueError) as err:
-        print(f"sb3-vlog mahjong accuracy: {err}", file=sys.stderr)
-        return 2
+    dataset = MahjongDataset(args.dataset, device="cpu", verify=args.verify)
+    if dataset.n_records(args.split) == 0:
+        raise ValueError(f"the {args.split!r} split of {args.dataset} has no records.")
+    model = load_model(args.model, device=args.device, trusted_modules=args.trust_module)
+    check_finite_parameters(model.policy, args.model)  # a diverged model's argmax is action 0 everywhere
+    report = evaluate_accuracy(
+        model, dataset, args.split, batch_size=args.batch_size, max_records=args.max_records, progress=not args.no_progress
+    )
     print(f"{args.model} ({type(model).__name__}) on {args.dataset}, {args.split} split: {report.records} records")
     print(format_accuracy(report))
     if args.json:
@@ -235,7 +269,27 @@ def _run_accuracy(args: argparse.Namespace) -> int:
     return 0
 
 
-SUBCOMMANDS: list[Callable[[Any], None]] = [_add_build_dataset, _add_arena, _add_train, _add_accuracy]
+def _add_verify_dataset(sub: Any) -> None:
+    p = sub.add_parser(
+        "verify-dataset",
+        help="check a dataset's files against the checksums in its metadata.json",
+        description="Read every array of a dataset and compare its size and SHA-256 with metadata.json, and check "
+        "the record links; exit status 2 naming the first file that does not match.",
+    )
+    p.add_argument("dataset", metavar="DATASET", help="dataset directory")
+    p.set_defaults(func=command("verify-dataset", _run_verify_dataset))
+
+
+def _run_verify_dataset(args: argparse.Namespace) -> int:
+    from sb3_vlog.mahjong.dataset import MahjongDataset
+
+    dataset = MahjongDataset(args.dataset, device="cpu")
+    digests = dataset.verify()
+    print(f"{args.dataset}: {len(digests)} arrays, {len(dataset)} records: every checksum matches metadata.json")
+    return 0
+
+
+SUBCOMMANDS: list[Callable[[Any], None]] = [_add_build_dataset, _add_arena, _add_train, _add_accuracy, _add_verify_dataset]
 """Functions that each add one ``sb3-vlog mahjong`` sub-command; append yours to add more."""
 
 

@@ -3,7 +3,8 @@
 A dataset is a directory:
 
 - ``metadata.json``: format version, versions of sb3_vlog and pymahjong, counts, the games
-  (source, SHA-1, hands, record range, split), skipped files with reasons, array shapes.
+  (source, SHA-1 of the file, game identity, hands, record range, split), skipped files with
+  reasons, and each array's shape, size in bytes and SHA-256.
 - ``report.txt``: the same counts and skipped files, for people.
 - One ``.npy`` per field, one row per record (a decision with more than one legal action), read
   with ``numpy.load(..., mmap_mode="r")`` so the data need not fit in memory:
@@ -26,15 +27,24 @@ A dataset is a directory:
   decision_type.npy    uint8       (N,): :class:`~sb3_vlog.mahjong.actions.DecisionType`
   ===================  ==========  ==================================================================
 
-Records of a game are contiguous; the train / validation split is by game.
+Records of a game are contiguous; the train / validation split is by game identity.
+
+A dataset is built in a temporary folder beside its directory (``.NAME.building-*``) and moved in
+only once it is complete, so a failed or killed build leaves the previous dataset as it was (a
+killed build may leave its temporary folder behind; delete it). Replacing a dataset
+(``overwrite=True``) replaces only the dataset's own files (:data:`DATASET_FILES`), never other
+files in the directory. Loading checks every array's shape and size against ``metadata.json``;
+``verify=True`` (``--verify``) also checks their SHA-256 and the record links.
 """
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import os
 import shutil
+import tempfile
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -58,7 +68,10 @@ from sb3_vlog.mahjong.records import EXECUTOR_BITS, ORACLE_BITS, GameRecords, un
 from sb3_vlog.version import __version__
 
 FORMAT_NAME = "sb3_vlog.mahjong.dataset"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
+"""Version 2 adds each array's size and SHA-256, and each game's identity (``game_id``)."""
+READABLE_VERSIONS = (1, 2)
+"""Format versions this sb3_vlog reads (version 1 has no checksums)."""
 EXECUTOR_KEY = "observation"
 ORACLE_KEY = "oracle"
 SPLITS = ("train", "validation")
@@ -78,6 +91,79 @@ ARRAYS: dict[str, tuple[str, tuple[int, ...]]] = {
 }
 """Every stored array: name -> (dtype, shape of one row)."""
 
+DATASET_FILES: tuple[str, ...] = (
+    "metadata.json",
+    "report.txt",
+    *(f"{name}.npy" for name in ARRAYS),
+    *(f"{name}.npy.part" for name in ARRAYS),
+)
+"""The files a dataset consists of: the only ones that replacing a dataset removes or overwrites."""
+
+
+def file_sha256(path: str | os.PathLike[str], chunk_size: int = 16 << 20) -> str:
+    """The SHA-256 of a file, read in chunks."""
+    digest = hashlib.sha256()
+    with open(path, "rb") as f:
+        while chunk := f.read(chunk_size):
+            digest.update(chunk)
+    return digest.hexdigest()
+
+
+def read_metadata(path: str | os.PathLike[str]) -> dict[str, Any]:
+    """
+    The ``metadata.json`` of a dataset directory.
+
+    :raises FileNotFoundError: when there is none
+    :raises ValueError: naming the file when it is not a JSON object of a dataset
+    """
+    meta_path = Path(path) / "metadata.json"
+    if not meta_path.is_file():
+        raise FileNotFoundError(
+            f"{Path(path)} has no metadata.json: it is not a Mahjong dataset. "
+            "Build one with `sb3-vlog mahjong build-dataset LOG_DIR OUT`."
+        )
+    try:
+        metadata = json.loads(meta_path.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
+        raise ValueError(f"{meta_path} cannot be read ({err}); rebuild the dataset.") from None
+    if not isinstance(metadata, dict):
+        raise ValueError(f"{meta_path} is not a JSON object; rebuild the dataset.")
+    return metadata
+
+
+def is_dataset_dir(path: str | os.PathLike[str]) -> bool:
+    """Whether ``path`` holds an sb3_vlog Mahjong dataset (a ``metadata.json`` of its format)."""
+    try:
+        return read_metadata(path).get("format") == FORMAT_NAME
+    except (FileNotFoundError, ValueError):
+        return False
+
+
+def check_output_dir(out_dir: str | os.PathLike[str], overwrite: bool = False) -> Path:
+    """
+    Check, before any work, that a dataset may be written to ``out_dir``.
+
+    :param out_dir: the dataset directory
+    :param overwrite: allow replacing an existing dataset there
+    :return: the directory as a path
+    :raises FileExistsError: ``out_dir`` is a file; it is not empty and ``overwrite`` is False;
+        or it is not empty and holds no dataset (nothing is ever removed from such a directory)
+    """
+    out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise FileExistsError(f"OUT {out} exists and is not a directory; choose another OUT.")
+    if out.is_dir() and any(out.iterdir()):
+        if not is_dataset_dir(out):
+            raise FileExistsError(
+                f"OUT {out} is not empty and holds no sb3_vlog dataset (no metadata.json of format {FORMAT_NAME!r}); "
+                "refusing to write into it: choose another OUT."
+            )
+        if not overwrite:
+            raise FileExistsError(
+                f"OUT {out} already holds a dataset; choose another OUT or pass --overwrite (overwrite=True)."
+            )
+    return out
+
 
 def pymahjong_version() -> str:
     from importlib.metadata import PackageNotFoundError, version
@@ -92,6 +178,15 @@ def _split_score(sha1: str) -> float:
     return int(hashlib.sha1(("split:" + sha1).encode()).hexdigest()[:12], 16) / float(16**12)
 
 
+def check_validation_fraction(validation_fraction: float) -> float:
+    """:raises ValueError: unless ``validation_fraction`` is a number in [0, 1)"""
+    if isinstance(validation_fraction, bool) or not isinstance(validation_fraction, int | float):
+        raise ValueError(f"validation_fraction must be a number in [0, 1), got {validation_fraction!r}.")
+    if not 0.0 <= validation_fraction < 1.0:
+        raise ValueError(f"validation_fraction must be in [0, 1), got {validation_fraction}.")
+    return float(validation_fraction)
+
+
 def assign_splits(sha1s: list[str], validation_fraction: float) -> list[str]:
     """
     Train / validation by game, from a hash of each game's SHA-1: stable when games are added
@@ -100,8 +195,7 @@ def assign_splits(sha1s: list[str], validation_fraction: float) -> list[str]:
     :param sha1s: one id per game
     :param validation_fraction: the expected share of games in validation
     """
-    if not 0.0 <= validation_fraction < 1.0:
-        raise ValueError(f"validation_fraction must be in [0, 1), got {validation_fraction}.")
+    check_validation_fraction(validation_fraction)
     scores = np.asarray([_split_score(s) for s in sha1s])
     val = scores < validation_fraction
     if len(sha1s) >= 2 and validation_fraction > 0:
@@ -114,25 +208,25 @@ def assign_splits(sha1s: list[str], validation_fraction: float) -> list[str]:
 
 class DatasetWriter:
     """
-    Streams games into a dataset directory; :meth:`close` turns the streams into ``.npy`` files
-    and writes the metadata and report.
+    Streams games into a new dataset; :meth:`close` turns the streams into ``.npy`` files, writes
+    the metadata (with checksums) and the report, and only then moves the dataset to ``out_dir``.
+    Until then everything is written to a temporary folder beside ``out_dir``, which :meth:`abort`
+    (or leaving a ``with`` block by an exception) removes.
 
-    :param out_dir: the dataset directory (created)
+    :param out_dir: the dataset directory (created; its parent too)
     :param source: what the games are (``"tenhou"``, ``"selfplay"``)
-    :param overwrite: replace an existing dataset directory
+    :param overwrite: replace an existing dataset there (only its files; other files stay)
+    :raises FileExistsError: see :func:`check_output_dir`
     """
 
     def __init__(self, out_dir: str | os.PathLike[str], source: str, overwrite: bool = False) -> None:
-        self.out_dir = Path(out_dir)
-        if self.out_dir.exists() and any(self.out_dir.iterdir()):
-            if not overwrite:
-                raise FileExistsError(f"{self.out_dir} exists and is not empty; choose another OUT or pass overwrite=True.")
-            if not (self.out_dir / "metadata.json").exists() and not any(self.out_dir.glob("*.npy.part")):
-                raise FileExistsError(f"{self.out_dir} is not empty and holds no dataset; refusing to delete it.")
-            shutil.rmtree(self.out_dir)
-        self.out_dir.mkdir(parents=True, exist_ok=True)
+        self.out_dir = check_output_dir(out_dir, overwrite)
+        self.overwrite = overwrite
+        self.out_dir.parent.mkdir(parents=True, exist_ok=True)
+        self.build_dir = Path(tempfile.mkdtemp(prefix=f".{self.out_dir.name}.building-", dir=self.out_dir.parent))
+        """The temporary folder the dataset is written to until :meth:`close` moves it in."""
         self.source = source
-        self._files = {name: open(self.out_dir / f"{name}.npy.part", "wb") for name in ARRAYS}  # noqa: SIM115
+        self._files = {name: open(self.build_dir / f"{name}.npy.part", "wb") for name in ARRAYS}  # noqa: SIM115
         self.games: list[dict[str, Any]] = []
         self.skipped: list[dict[str, str]] = []
         self.n_records = 0
@@ -140,14 +234,30 @@ class DatasetWriter:
         self.missing_player_hands = 0
         self.decision_type_counts = np.zeros(len(DECISION_TYPE_NAMES), dtype=np.int64)
         self._started = time.time()
+        self.closed = False
 
-    def add_game(self, records: GameRecords, source: str, sha1: str, **extra: Any) -> None:
+    def __enter__(self) -> DatasetWriter:
+        return self
+
+    def __exit__(self, exc_type: Any, exc: Any, tb: Any) -> None:
+        if exc_type is not None:
+            self.abort()
+
+    def abort(self) -> None:
+        """Drop the build: remove the temporary folder; ``out_dir`` stays as it was."""
+        for f in self._files.values():
+            f.close()
+        shutil.rmtree(self.build_dir, ignore_errors=True)
+        self.closed = True
+
+    def add_game(self, records: GameRecords, source: str, sha1: str, game_id: str | None = None, **extra: Any) -> None:
         """
         Append one game.
 
         :param records: its transitions
         :param source: where it came from (a file path, a self-play id)
-        :param sha1: an id of the game's content (used for the split)
+        :param sha1: a digest of the source's bytes
+        :param game_id: the game's identity (the split is decided by it); default ``sha1``
         :param extra: more fields for this game's entry in the metadata
         """
         start = self.n_records
@@ -177,7 +287,15 @@ class DatasetWriter:
         self.missing_player_hands += len(records.missing_player_hands)
         self.decision_type_counts += np.bincount(records.decision_type, minlength=len(DECISION_TYPE_NAMES))
         self.games.append(
-            {"source": source, "sha1": sha1, "hands": records.n_hands, "start": start, "stop": start + n, **extra}
+            {
+                "source": source,
+                "sha1": sha1,
+                "game_id": game_id or sha1,
+                "hands": records.n_hands,
+                "start": start,
+                "stop": start + n,
+                **extra,
+            }
         )
 
     def add_skipped(self, file: str, reason: str, detail: str) -> None:
@@ -192,17 +310,31 @@ class DatasetWriter:
         :param counts: more counts for the metadata's ``counts`` (e.g. decision points seen)
         :param extra: more top-level metadata entries
         :return: the metadata written
+        :raises ValueError: for a bad ``validation_fraction`` (the build is dropped, ``out_dir`` unchanged)
         """
+        try:
+            metadata = self._finish(validation_fraction, counts, extra)
+            self._swap_in()
+        except BaseException:
+            self.abort()
+            raise
+        self.closed = True
+        return metadata
+
+    def _finish(self, validation_fraction: float, counts: dict[str, int] | None, extra: dict[str, Any]) -> dict[str, Any]:
+        """Write the arrays, the metadata and the report into the temporary folder."""
+        check_validation_fraction(validation_fraction)
         for f in self._files.values():
             f.close()
         arrays = {}
         for name, (dtype, row_shape) in ARRAYS.items():
-            part = self.out_dir / f"{name}.npy.part"
+            part = self.build_dir / f"{name}.npy.part"
+            file = self.build_dir / f"{name}.npy"
             shape = (self.n_records, *row_shape)
             if self.n_records == 0:
-                np.save(self.out_dir / f"{name}.npy", np.zeros(shape, dtype=dtype))
+                np.save(file, np.zeros(shape, dtype=dtype))
             else:
-                target = np.lib.format.open_memmap(self.out_dir / f"{name}.npy", mode="w+", dtype=dtype, shape=shape)
+                target = np.lib.format.open_memmap(file, mode="w+", dtype=dtype, shape=shape)
                 flat = target.reshape(-1).view(np.uint8)
                 offset = 0
                 with open(part, "rb") as reader:
@@ -214,8 +346,14 @@ class DatasetWriter:
                 target.flush()
                 del target, flat
             part.unlink()
-            arrays[name] = {"file": f"{name}.npy", "dtype": dtype, "shape": list(shape)}
-        splits = assign_splits([g["sha1"] for g in self.games], validation_fraction)
+            arrays[name] = {
+                "file": f"{name}.npy",
+                "dtype": dtype,
+                "shape": list(shape),
+                "bytes": file.stat().st_size,
+                "sha256": file_sha256(file),
+            }
+        splits = assign_splits([g["game_id"] for g in self.games], validation_fraction)
         for game, split in zip(self.games, splits, strict=True):
             game["split"] = split
         split_counts = {
@@ -259,9 +397,32 @@ class DatasetWriter:
             "games": self.games,
             "skipped": self.skipped,
         }
-        (self.out_dir / "metadata.json").write_text(json.dumps(metadata, indent=1))
-        (self.out_dir / "report.txt").write_text(format_report(metadata))
+        (self.build_dir / "report.txt").write_text(format_report(metadata))
+        (self.build_dir / "metadata.json").write_text(json.dumps(metadata, indent=1))
         return metadata
+
+    def _swap_in(self) -> None:
+        """
+        Move the finished dataset to ``out_dir``: a rename when ``out_dir`` is absent or empty;
+        otherwise (an old dataset, checked again now) its dataset files are replaced one by one,
+        ``metadata.json`` last, and every other file there is left alone.
+        """
+        out = self.out_dir
+        if out.is_dir() and any(out.iterdir()):
+            check_output_dir(out, self.overwrite)  # it may have changed during the build
+            new = {p.name for p in self.build_dir.iterdir()}
+            for name in DATASET_FILES:
+                if name != "metadata.json" and name in new:
+                    os.replace(self.build_dir / name, out / name)
+                elif name not in new:
+                    with contextlib.suppress(FileNotFoundError):
+                        (out / name).unlink()  # e.g. a .npy.part of an old, interrupted build
+            os.replace(self.build_dir / "metadata.json", out / "metadata.json")
+            self.build_dir.rmdir()
+        else:
+            if out.is_dir():
+                out.rmdir()
+            os.rename(self.build_dir, out)
 
 
 def format_report(metadata: dict[str, Any]) -> str:
@@ -326,6 +487,10 @@ class MahjongDataset:
     :param reward_scale: rewards are multiplied by this (they are stored in points)
     :param augmenter: the tile permutations used when ``augment=True``; default: suits, winds and dragons
     :param seed: seed of the sampling and augmentation generator
+    :param verify: also check each array's SHA-256 against ``metadata.json`` and the record links
+        (reads every file once; see :meth:`verify`)
+    :raises FileNotFoundError: for a directory without ``metadata.json`` or a missing array
+    :raises ValueError: naming the file, for an unreadable, truncated or inconsistent file
     """
 
     def __init__(
@@ -335,37 +500,99 @@ class MahjongDataset:
         reward_scale: float = 1.0,
         augmenter: TileAugmenter | None = None,
         seed: int | None = None,
+        verify: bool = False,
     ) -> None:
         self.path = Path(path)
+        if not (isinstance(reward_scale, int | float) and np.isfinite(reward_scale) and reward_scale > 0):
+            raise ValueError(f"reward_scale must be finite and > 0, got {reward_scale!r}.")
         meta_path = self.path / "metadata.json"
-        if not meta_path.exists():
-            raise FileNotFoundError(
-                f"{self.path} has no metadata.json: it is not a Mahjong dataset. "
-                "Build one with `sb3-vlog mahjong build-dataset LOG_DIR OUT`."
-            )
-        self.metadata: dict[str, Any] = json.loads(meta_path.read_text())
-        if self.metadata.get("format") != FORMAT_NAME or self.metadata.get("format_version") != FORMAT_VERSION:
+        self.metadata: dict[str, Any] = read_metadata(self.path)
+        if self.metadata.get("format") != FORMAT_NAME or self.metadata.get("format_version") not in READABLE_VERSIONS:
             raise ValueError(
-                f"{self.path}: format {self.metadata.get('format')!r} version {self.metadata.get('format_version')!r}, "
-                f"this sb3_vlog reads {FORMAT_NAME!r} version {FORMAT_VERSION}; rebuild the dataset."
+                f"{meta_path}: format {self.metadata.get('format')!r} version {self.metadata.get('format_version')!r}, "
+                f"this sb3_vlog reads {FORMAT_NAME!r} versions {list(READABLE_VERSIONS)}; rebuild the dataset."
             )
-        n = int(self.metadata["counts"]["records"])
+        try:
+            n = int(self.metadata["counts"]["records"])
+            games = list(self.metadata["games"])
+            game_split = np.asarray([g["split"] == "validation" for g in games], dtype=bool)
+        except (KeyError, TypeError, ValueError) as err:
+            raise ValueError(
+                f"{meta_path} lacks or garbles an entry ({type(err).__name__}: {err}); rebuild the dataset."
+            ) from None
+        stored = self.metadata.get("arrays", {})
         self.arrays: dict[str, np.ndarray] = {}
         for name, (dtype, row_shape) in ARRAYS.items():
-            file = self.path / f"{name}.npy"
-            if not file.exists():
-                raise FileNotFoundError(f"{file} is missing; the dataset is incomplete, rebuild it.")
-            arr = np.load(file, mmap_mode="r") if n else np.zeros((0, *row_shape), dtype=dtype)
-            if arr.shape != (n, *row_shape) or arr.dtype != np.dtype(dtype):
-                raise ValueError(f"{file} holds {arr.dtype} {arr.shape}, the metadata says {dtype} {(n, *row_shape)}.")
-            self.arrays[name] = arr
+            self.arrays[name] = self._open_array(name, dtype, (n, *row_shape), stored.get(name, {}))
         self.device = get_device(device)
         self.reward_scale = float(reward_scale)
         self.augmenter = augmenter if augmenter is not None else TileAugmenter()
         self.rng = np.random.default_rng(seed)
-        game_split = np.asarray([g["split"] == "validation" for g in self.metadata["games"]], dtype=bool)
-        is_val = game_split[np.asarray(self.arrays["game"])] if n else np.zeros(0, dtype=bool)
+        game = np.asarray(self.arrays["game"])
+        if n and (int(game.min()) < 0 or int(game.max()) >= len(games)):
+            raise ValueError(
+                f"{self.path / 'game.npy'} holds game indices in [{int(game.min())}, {int(game.max())}] but "
+                f"{meta_path} lists {len(games)} games; the dataset is corrupt, rebuild it."
+            )
+        is_val = game_split[game] if n else np.zeros(0, dtype=bool)
         self.split_indices = {"train": np.flatnonzero(~is_val), "validation": np.flatnonzero(is_val)}
+        if verify:
+            self.verify()
+
+    def _open_array(self, name: str, dtype: str, shape: tuple[int, ...], stored: dict[str, Any]) -> np.ndarray:
+        """One memory-mapped array, checked against its shape, dtype and (format 2) size in bytes."""
+        file = self.path / f"{name}.npy"
+        if not file.is_file():
+            raise FileNotFoundError(f"{file} is missing; the dataset is incomplete, rebuild it.")
+        expected_bytes = stored.get("bytes")
+        if expected_bytes is not None and file.stat().st_size != int(expected_bytes):
+            raise ValueError(
+                f"{file} has {file.stat().st_size:,} bytes, metadata.json says {int(expected_bytes):,}: the file is "
+                "truncated or was replaced; rebuild the dataset."
+            )
+        if shape[0] == 0:
+            return np.zeros(shape, dtype=dtype)
+        try:
+            arr = np.load(file, mmap_mode="r", allow_pickle=False)
+        except (OSError, ValueError, EOFError) as err:
+            raise ValueError(f"{file} cannot be read as a .npy array ({err}); the dataset is corrupt, rebuild it.") from None
+        if arr.shape != shape or arr.dtype != np.dtype(dtype):
+            raise ValueError(f"{file} holds {arr.dtype} {arr.shape}, metadata.json says {dtype} {shape}; rebuild the dataset.")
+        return arr
+
+    def verify(self) -> dict[str, str]:
+        """
+        Check the dataset's files against ``metadata.json``: every array's SHA-256 and the record
+        links (``next_index`` within the dataset, actions within the 54-action layout).
+
+        :return: file name -> its SHA-256
+        :raises ValueError: naming the first file that does not match, or for a dataset of format 1
+            (built before checksums were stored)
+        """
+        if self.metadata.get("format_version", 1) < 2:
+            raise ValueError(
+                f"{self.path / 'metadata.json'}: format version {self.metadata.get('format_version')} stores no "
+                "checksums, so the dataset cannot be verified; rebuild it with this sb3_vlog."
+            )
+        digests = {}
+        for name in ARRAYS:
+            file = self.path / f"{name}.npy"
+            expected = self.metadata["arrays"][name].get("sha256")
+            digest = file_sha256(file)
+            if digest != expected:
+                raise ValueError(
+                    f"{file}: SHA-256 {digest} differs from {expected} in metadata.json: the file was changed or damaged; "
+                    "rebuild the dataset."
+                )
+            digests[file.name] = digest
+        n = len(self)
+        if n:
+            nxt = np.asarray(self.arrays["next_index"])
+            if int(nxt.max()) >= n or int(nxt.min()) < -1:
+                raise ValueError(f"{self.path / 'next_index.npy'} holds rows outside [-1, {n}); rebuild the dataset.")
+            if int(np.asarray(self.arrays["action"]).max()) >= N_ACTIONS:
+                raise ValueError(f"{self.path / 'action.npy'} holds actions >= {N_ACTIONS}; rebuild the dataset.")
+        return digests
 
     @property
     def observation_space(self) -> spaces.Dict:
@@ -439,8 +666,13 @@ class MahjongDataset:
             ``done``, ``next_observation``, ``next_oracle``, ``next_action_mask``, ``decision_type``, ``index``
         """
         rows = np.asarray(rows, dtype=np.int64)
+        n = len(self)
+        if rows.size and (int(rows.min()) < 0 or int(rows.max()) >= n):
+            raise IndexError(f"rows of {self.path} must be in [0, {n}), got rows in [{int(rows.min())}, {int(rows.max())}].")
         a = self.arrays
         nxt = np.asarray(a["next_index"][rows])
+        if nxt.size and int(nxt.max()) >= n:
+            raise ValueError(f"{self.path / 'next_index.npy'} links to row {int(nxt.max())} of {n}; rebuild the dataset.")
         has_next = nxt >= 0
         safe_next = np.where(has_next, nxt, rows)
         out = {

@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
-from sb3_vlog.mahjong.dataset import DatasetWriter
+from sb3_vlog.mahjong.dataset import DatasetWriter, check_validation_fraction
 from sb3_vlog.mahjong.env import SeededMahjongEnv, hand_config, hand_seed
 from sb3_vlog.mahjong.records import GameRecorder, GameRecords
 
@@ -72,16 +72,17 @@ def generate_selfplay_dataset(
     :param hands_per_game: hands per game
     :param seed: base seed (game ``g`` uses a seed derived from it)
     :param validation_fraction: share of games in the validation split
-    :param overwrite: replace an existing dataset at ``out``
+    :param overwrite: replace an existing dataset at ``out`` (only its files)
     :param progress: show a progress bar
     :return: the dataset's metadata
     """
     if n_games < 1 or hands_per_game < 1:
         raise ValueError(f"n_games and hands_per_game must be at least 1, got {n_games} and {hands_per_game}.")
-    writer = DatasetWriter(out, source="selfplay", overwrite=overwrite)
-    for g in tqdm(range(n_games), desc="self-play", unit="game", disable=not progress):
-        game_seed = hand_seed(seed, g)
-        records = play_random_game(game_seed, hands_per_game)
-        name = f"selfplay:seed={seed}:game={g}"
-        writer.add_game(records, source=name, sha1=hashlib.sha1(name.encode()).hexdigest())
-    return writer.close(validation_fraction=validation_fraction, selfplay={"seed": seed, "hands_per_game": hands_per_game})
+    check_validation_fraction(validation_fraction)
+    with DatasetWriter(out, source="selfplay", overwrite=overwrite) as writer:  # a failed or killed run leaves `out` as it was
+        for g in tqdm(range(n_games), desc="self-play", unit="game", disable=not progress):
+            game_seed = hand_seed(seed, g)
+            records = play_random_game(game_seed, hands_per_game)
+            name = f"selfplay:seed={seed}:game={g}"
+            writer.add_game(records, source=name, sha1=hashlib.sha1(name.encode()).hexdigest())
+        return writer.close(validation_fraction=validation_fraction, selfplay={"seed": seed, "hands_per_game": hands_per_game})

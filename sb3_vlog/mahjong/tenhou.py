@@ -14,13 +14,16 @@ riichi) riichi or not. A riichi discard from the log becomes the discard followe
 plain discard of a tile that would have allowed riichi becomes the discard followed by
 ``PASS_RIICHI``.
 
-Logs that cannot be used raise :class:`LogSkipped` with a :class:`SkipReason`.
+Logs that cannot be used raise :class:`LogSkipped` with a :class:`SkipReason`. A log's decompressed
+size is capped (:data:`DEFAULT_MAX_LOG_BYTES`), so a small file that expands to gigabytes is
+skipped before it is read into memory. A game's identity (:func:`game_identity`) is its parsed XML
+(elements and attributes), so two copies that differ only in encoding details (a BOM, whitespace,
+a trailing newline, gzip or not) are the same game.
 """
 
 from __future__ import annotations
 
 import contextlib
-import gzip
 import hashlib
 import itertools
 import os
@@ -56,9 +59,18 @@ class SkipReason(str, Enum):
     REPLAY_MISMATCH = "replay-mismatch"
     """the engine disagrees with the log (an action it refuses, other scores, a hand that does not end)"""
     DUPLICATE = "duplicate"
-    """the same game (identical XML) as a file already used"""
+    """the same game (the same parsed XML: elements and attributes) as a file already used"""
     NO_HANDS = "no-hands"
     """a valid log without a single hand"""
+    TOO_LARGE = "too-large"
+    """the file, or its decompressed content, is larger than the size cap"""
+    NOT_A_FILE = "not-a-file"
+    """a directory entry that is not a regular file: a named pipe (FIFO), a socket, a device, a
+    broken symbolic link or a link to a directory (never opened)"""
+
+
+DEFAULT_MAX_LOG_BYTES = 64 << 20
+"""The largest (decompressed) log read: 64 MiB. A Tenhou game log is about 20-100 KB."""
 
 
 class LogSkipped(Exception):
@@ -143,19 +155,41 @@ class GameRules:
         return (self.type_flags & GO_HANCHAN) | GO_VS_HUMAN | GO_TOKUJOU | GO_JOUKYUU
 
 
-def read_log_bytes(path: str | os.PathLike[str]) -> bytes:
+def _gunzip(data: bytes, max_bytes: int) -> bytes:
+    """Decompress every gzip member of ``data``, stopping as soon as the output would pass ``max_bytes``."""
+    out = bytearray()
+    rest = data
+    while rest:
+        stream = zlib.decompressobj(wbits=31)  # one gzip member
+        chunk = stream.decompress(rest, max_bytes + 1 - len(out))
+        out += chunk
+        if len(out) > max_bytes:
+            raise LogSkipped(SkipReason.TOO_LARGE, f"more than {max_bytes:,} bytes once decompressed (the cap)")
+        if not stream.eof:  # below the output limit, so all the input was read: the stream is cut short
+            raise EOFError("compressed file ended before the end-of-stream marker was reached")
+        rest = stream.unused_data.lstrip(b"\x00")  # the next member, if any (gzip pads with zeros)
+    return bytes(out)
+
+
+def read_log_bytes(path: str | os.PathLike[str], max_bytes: int = DEFAULT_MAX_LOG_BYTES) -> bytes:
     """
     The XML text of a log file, decompressed when it is gzip (detected by content, not name).
 
-    :raises LogSkipped: ``NOT_A_LOG`` for other content, ``CORRUPT`` for a broken gzip stream
+    :param path: the file
+    :param max_bytes: the largest file, and the largest decompressed content, that is read
+    :raises LogSkipped: ``NOT_A_LOG`` for other content, ``CORRUPT`` for a broken gzip stream,
+        ``TOO_LARGE`` beyond ``max_bytes``
     """
     try:
+        size = os.stat(path).st_size
+        if size > max_bytes:
+            raise LogSkipped(SkipReason.TOO_LARGE, f"{size:,} bytes, more than the cap of {max_bytes:,}")
         data = Path(path).read_bytes()
     except OSError as err:
         raise LogSkipped(SkipReason.CORRUPT, f"cannot read the file: {err}") from None
     if data[:2] == b"\x1f\x8b":
         try:
-            data = gzip.decompress(data)
+            data = _gunzip(data, max_bytes)
         except (OSError, EOFError, zlib.error) as err:
             raise LogSkipped(SkipReason.CORRUPT, f"broken gzip data: {err}") from None
     head = data[:256].lstrip(b"\xef\xbb\xbf \t\r\n")
@@ -194,16 +228,36 @@ def rules_of(root: ET.Element) -> GameRules:
         raise LogSkipped(SkipReason.CORRUPT, f"<GO type={go.get('type')!r}> is not an integer") from None
 
 
+def game_identity(root: ET.Element) -> str:
+    """
+    The identity of a parsed game: SHA-1 of its elements in document order, each as its tag and
+    its attributes sorted by name. Text, whitespace, comments, the XML declaration, the encoding
+    and the compression do not count, so two copies of one game have one identity.
+
+    :param root: the parsed ``<mjloggm>`` element
+    :return: 40 hex digits
+    """
+    digest = hashlib.sha1()
+    for element in root.iter():
+        digest.update(element.tag.encode())
+        for name, value in sorted(element.attrib.items()):
+            digest.update(b"\x00" + name.encode() + b"=" + value.encode())
+        digest.update(b"\x01")
+    return digest.hexdigest()
+
+
 @dataclass
 class ReplayedGame:
     """
     One replayed log.
 
     :param records: its transitions
-    :param sha1: SHA-1 of the decompressed XML (identifies the game)
+    :param sha1: SHA-1 of the decompressed file (identifies the file's bytes)
     :param rules: its rule set
     :param decision_points: selections the replayer made for a player (all of them)
     :param choice_points: those where pymahjong offered more than one option
+    :param game_id: the game's identity (:func:`game_identity`): duplicates and the train /
+        validation split are decided by it
     """
 
     records: GameRecords
@@ -211,6 +265,7 @@ class ReplayedGame:
     rules: GameRules
     decision_points: int
     choice_points: int
+    game_id: str = ""
 
 
 class _Session:
@@ -376,17 +431,19 @@ def _hooked(session: _Session) -> Iterator[None]:
         tenhou_paipu_check.mp = original
 
 
-def replay_log(path: str | os.PathLike[str]) -> ReplayedGame:
+def replay_log(path: str | os.PathLike[str], max_bytes: int = DEFAULT_MAX_LOG_BYTES) -> ReplayedGame:
     """
     Read, check and replay one Tenhou log.
 
     :param path: an mjlog file, plain XML or gzip, any name
+    :param max_bytes: the largest log read (file and decompressed content)
     :return: the game's transitions and counts
     :raises LogSkipped: when the file cannot be used (see :class:`SkipReason`)
     """
-    data = read_log_bytes(path)
+    data = read_log_bytes(path, max_bytes)
     sha1 = hashlib.sha1(data).hexdigest()
     root = parse_log(data)
+    game_id = game_identity(root)  # before the replay edits the GO element
     rules = rules_of(root)
     rules.check_supported()
     n_init = len(root.findall("INIT"))
@@ -413,6 +470,7 @@ def replay_log(path: str | os.PathLike[str]) -> ReplayedGame:
         rules=rules,
         decision_points=session.decision_points,
         choice_points=session.choice_points,
+        game_id=game_id,
     )
 
 

@@ -11,7 +11,7 @@ from __future__ import annotations
 import importlib
 import json
 import os
-import zipfile
+from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
@@ -19,7 +19,10 @@ from gymnasium import spaces
 from stable_baselines3.common.base_class import BaseAlgorithm
 
 from sb3_vlog.common.base import OracleDQNBase
-from sb3_vlog.experiments.algos import env_defaults, get_method, merge
+from sb3_vlog.common.save_util import SAVED_CLASS_KEY, policy_module_of, read_saved_data
+from sb3_vlog.common.settings import merge
+from sb3_vlog.common.trust import check_trusted
+from sb3_vlog.registry import env_defaults, get_method
 
 OFFLINE_HYPERPARAMS: dict[str, Any] = {
     "gamma": 1.0,
@@ -45,7 +48,7 @@ def offline_hyperparams(algo: str, hyperparams: dict[str, Any] | None = None) ->
     The algorithm arguments of an offline Mahjong run: the paper's defaults, the Mahjong encoder
     (``MahjongCNN``, hidden 1024), what defines the method, then ``hyperparams``.
 
-    :param algo: a method name (``sb3_vlog.experiments.algos.METHODS``)
+    :param algo: a method name (``sb3_vlog.registry.METHODS``)
     :param hyperparams: overrides (``policy_kwargs`` merged key by key)
     """
     spec = get_method(algo)
@@ -116,36 +119,55 @@ def make_offline_model(
 
 def _saved_data(path: str | os.PathLike[str]) -> dict[str, Any]:
     try:
-        with zipfile.ZipFile(path) as archive:
-            return json.loads(archive.read("data"))
-    except (zipfile.BadZipFile, KeyError, json.JSONDecodeError) as err:
-        raise ValueError(
-            f"{path} is not a saved SB3 model (a .zip with a 'data' entry: {err}); give a model saved by sb3_vlog, "
-            "or another loader (--loader MODULE:FUNCTION)."
-        ) from None
+        data = read_saved_data(path)
+    except ValueError as err:
+        raise ValueError(f"{err}; give a model saved by sb3_vlog, or another loader (--loader MODULE:FUNCTION).") from None
+    if data is None:
+        raise FileNotFoundError(f"no saved model at {path}.")
+    return data
 
 
-def model_class_of(path: str | os.PathLike[str]) -> type[OracleDQNBase]:
+def _import_class(path_spec: str, trusted_modules: Iterable[str], source: str) -> type | None:
+    """The class of ``"module:QualName"``, imported only from sb3_vlog or a trusted module."""
+    module_name, _, name = path_spec.partition(":")
+    check_trusted(module_name, trusted_modules, source)
+    try:
+        obj: Any = importlib.import_module(module_name)
+    except ImportError as err:
+        raise ValueError(f"{source} names the module {module_name!r}, which cannot be imported here: {err}") from None
+    for part in name.split("."):
+        obj = getattr(obj, part, None)
+    return obj if isinstance(obj, type) else None
+
+
+def model_class_of(path: str | os.PathLike[str], trusted_modules: Iterable[str] = ()) -> type[OracleDQNBase]:
     """
-    The algorithm class of a saved sb3_vlog model: from its offline config when it was trained
-    offline, else from its policy class.
+    The algorithm class of a saved sb3_vlog model: the class it saved itself with, else (files of
+    older versions) its offline config or its policy class. Modules named in the file are imported
+    only when they are sb3_vlog's own or listed in ``trusted_modules`` (see :mod:`sb3_vlog.common.trust`).
 
-    :raises ValueError: when the file is not a saved model or its class cannot be told
+    :param path: the saved zip
+    :param trusted_modules: modules outside sb3_vlog that the file may name (``--trust-module``)
+    :raises ValueError: when the file is not a saved model, names an untrusted module, or its class cannot be told
     """
     data = _saved_data(path)
     config = data.get(OFFLINE_CONFIG_KEY)
-    if isinstance(config, dict) and "algo_class" in config:
-        module_name, _, name = str(config["algo_class"]).partition(":")
-        cls = getattr(importlib.import_module(module_name), name, None)
+    named = data.get(SAVED_CLASS_KEY)
+    if not isinstance(named, str) and isinstance(config, dict) and "algo_class" in config:
+        named = str(config["algo_class"])
+    if isinstance(named, str):
+        cls = _import_class(named, trusted_modules, f"the model file {path}")
         if not (isinstance(cls, type) and issubclass(cls, OracleDQNBase)):
-            raise ValueError(f"{path} was saved by {config['algo_class']!r}, which is not an sb3_vlog algorithm here.")
+            raise ValueError(f"{path} was saved by {named!r}, which is not an sb3_vlog algorithm here.")
         return cls
-    from sb3_vlog.experiments.algos import METHODS
+    from sb3_vlog.registry import METHODS, method_names
 
+    method_names()  # every algorithm package registered
     policy = data.get("policy_class", {})
-    module = policy.get("__module__") if isinstance(policy, dict) else None
+    module = policy_module_of(data)
     serialized = policy.get(":serialized:") if isinstance(policy, dict) else None
-    if serialized is not None:
+    if serialized is not None and module is not None:
+        check_trusted(module, trusted_modules, f"the model file {path} (its policy class)")  # unpickling imports it
         from stable_baselines3.common.save_util import json_to_data
 
         policy_cls = json_to_data(json.dumps({"policy_class": policy}))["policy_class"]
@@ -164,23 +186,34 @@ def model_class_of(path: str | os.PathLike[str]) -> type[OracleDQNBase]:
     )
 
 
-def load_model(path: str | os.PathLike[str], device: str = "auto", **kwargs: Any) -> OracleDQNBase:
+def load_model(
+    path: str | os.PathLike[str], device: str = "auto", trusted_modules: Iterable[str] = (), **kwargs: Any
+) -> OracleDQNBase:
     """
     Load a saved sb3_vlog model without knowing its class.
 
+    .. warning::
+
+        A saved model holds cloudpickled entries that run code when loaded (as in SB3): load only
+        files you trust.
+
     :param path: the ``.zip`` written by ``model.save`` (e.g. an offline run's ``model.zip``)
     :param device: torch device
+    :param trusted_modules: modules outside sb3_vlog the file may name (see :func:`model_class_of`)
     :param kwargs: more arguments of ``load`` (``env``, ``custom_objects``, ...)
     :raises FileNotFoundError: when the file does not exist
     """
     if not Path(path).is_file():
         raise FileNotFoundError(f"no saved model at {path}.")
-    return model_class_of(path).load(Path(path), device=device, **kwargs)
+    return model_class_of(path, trusted_modules).load(Path(path), device=device, **kwargs)
 
 
-def load_player(path: str | os.PathLike[str]) -> OracleDQNBase:
+def load_player(path: str | os.PathLike[str], trusted_modules: Iterable[str] = ()) -> OracleDQNBase:
     """
     The arena's model loader (``sb3_vlog.mahjong.arena.DEFAULT_LOADER``): a saved model on the
     CPU, played with ``model.predict(obs, action_masks=mask, deterministic=True)``.
+
+    :param path: the saved zip
+    :param trusted_modules: modules outside sb3_vlog the file may name
     """
-    return load_model(path, device="cpu")
+    return load_model(path, device="cpu", trusted_modules=trusted_modules)

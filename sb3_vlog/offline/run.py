@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import json
+import math
 import os
+import shutil
 from pathlib import Path
 from typing import Any
 
@@ -18,6 +20,40 @@ from sb3_vlog.version import __version__
 
 DEFAULT_REWARD_SCALE = 1e-3
 """Rewards (the hand's point change) in thousands of points: a mangan is -8 or +8."""
+
+RUN_ENTRIES = ("config.json", "result.json", "model.zip", "tb", "checkpoints")
+"""What an offline run writes into its directory; ``overwrite=True`` removes these, and only these."""
+
+
+def check_run_dir(out_dir: str | os.PathLike[str], overwrite: bool = False) -> list[str]:
+    """
+    Check, before any work, that a run may be written to ``out_dir``.
+
+    :param out_dir: the run directory
+    :param overwrite: replace a run already there
+    :return: the entries of a previous run found there (:data:`RUN_ENTRIES`)
+    :raises FileExistsError: ``out_dir`` is a file, or holds a run and ``overwrite`` is False
+    """
+    out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise FileExistsError(f"--out {out} exists and is not a directory; choose another --out.")
+    found = [name for name in RUN_ENTRIES if (out / name).exists()] if out.is_dir() else []
+    if found and not overwrite:
+        raise FileExistsError(
+            f"--out {out} already holds a run ({', '.join(found)}); choose another --out, or pass --overwrite "
+            "(overwrite=True) to replace it."
+        )
+    return found
+
+
+def remove_run(out_dir: str | os.PathLike[str]) -> None:
+    """Remove a previous run's entries (:data:`RUN_ENTRIES`) from ``out_dir``, and nothing else."""
+    for name in RUN_ENTRIES:
+        entry = Path(out_dir) / name
+        if entry.is_dir() and not entry.is_symlink():
+            shutil.rmtree(entry)
+        elif entry.exists() or entry.is_symlink():
+            entry.unlink()
 
 
 def split_hyperparams(objective: str, hyperparams: dict[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
@@ -71,6 +107,8 @@ def run_offline(
     checkpoint_freq: int = 0,
     progress_bar: bool = True,
     verbose: int = 0,
+    overwrite: bool = False,
+    verify: bool = False,
 ) -> OfflineTrainResult:
     """
     Train method ``algo`` on a Mahjong dataset with an offline objective.
@@ -96,13 +134,27 @@ def run_offline(
     :param checkpoint_freq: gradient steps between checkpoints (0: none)
     :param progress_bar: show a progress bar
     :param verbose: 1 prints the logged scalars
+    :param overwrite: replace a run already in ``out_dir`` (only its files); without it such a run is refused
+    :param verify: check the dataset's checksums before training (``MahjongDataset(verify=True)``)
+    :raises FileExistsError: ``out_dir`` holds a run and not ``overwrite``
+    :raises ValueError: a bad argument (checked before the dataset is read)
+    :raises FloatingPointError: the training diverged (a NaN/inf loss, KL or beta)
     """
+    if isinstance(steps, bool) or not isinstance(steps, int) or steps < 1:
+        raise ValueError(f"steps must be an integer >= 1, got {steps!r}.")
+    if not (isinstance(reward_scale, int | float) and math.isfinite(reward_scale) and reward_scale > 0):
+        raise ValueError(f"reward_scale must be finite and > 0, got {reward_scale!r}.")
     algo_hp, objective_hp = split_hyperparams(objective, dict(hyperparams or {}))
     objective_obj = make_objective(objective, **objective_hp)
+    out = Path(out_dir) if out_dir is not None else None
+    if out is not None:
+        check_run_dir(out, overwrite)  # before any work
     if isinstance(dataset, MahjongDataset):
         ds = dataset
+        if verify:
+            ds.verify()
     else:
-        ds = MahjongDataset(dataset, device=get_device(device), reward_scale=reward_scale, seed=seed)
+        ds = MahjongDataset(dataset, device=get_device(device), reward_scale=reward_scale, seed=seed, verify=verify)
     model = make_offline_model(algo, ds.observation_space, ds.action_space, algo_hp, teacher, seed, device, verbose)
     objective_obj.check_model(model)
     cls = type(model)
@@ -121,8 +173,8 @@ def run_offline(
         "sb3_vlog_version": __version__,
     }
     setattr(model, OFFLINE_CONFIG_KEY, _jsonable(config))  # saved with the model: how it was trained
-    out = Path(out_dir) if out_dir is not None else None
     if out is not None:
+        remove_run(out)  # a previous run (overwrite=True), once the new one is ready to start
         out.mkdir(parents=True, exist_ok=True)
         full = {**config, "hyperparams": offline_hyperparams(algo, algo_hp)}
         (out / "config.json").write_text(json.dumps(_jsonable(full), indent=2))

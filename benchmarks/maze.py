@@ -27,7 +27,7 @@ import numpy as np
 
 from sb3_vlog.common.settings import parse_assignments
 from sb3_vlog.experiments.parallel import RunRequest, run_many
-from sb3_vlog.experiments.plotting import find_runs, plot_learning_curves, plot_maze_pca
+from sb3_vlog.experiments.plotting import find_runs, plot_learning_curves, plot_maze_pca, plot_train_stats
 from sb3_vlog.registry import get_method
 
 MAZE_ID = "sb3_vlog/Maze-v0"
@@ -95,6 +95,7 @@ def report(out: Path, max_episode_steps: int) -> None:
         *plot_learning_curves(runs, out, metric="success"),
         *plot_learning_curves(runs, out, metric="eps_success"),
         *plot_maze_pca(runs, out),
+        *plot_train_stats(runs, out),
     ]
     for path in written:
         print(f"wrote {path}")

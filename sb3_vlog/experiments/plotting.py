@@ -258,3 +258,48 @@ def plot_maze_pca(runs: list[RunCurve], out_dir: str | Path) -> list[Path]:
     fig.savefig(path, dpi=120)
     plt.close(fig)
     return [path]
+
+
+def plot_train_stats(runs: list[RunCurve], out_dir: str | Path, names: tuple[str, ...] = ("kl", "beta")) -> list[Path]:
+    """
+    The training terms of each run over env steps (its ``train_stats.csv``), one panel per term on
+    a log scale, one line per run (the VLOG methods log ``kl`` and ``beta``).
+
+    :param runs: runs from :func:`find_runs`
+    :param out_dir: where to write ``<env>_train_stats.png``
+    :param names: the terms to draw
+    :return: the written files (none for runs without those terms)
+    """
+    import csv
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    by_env: dict[str, list[tuple[RunCurve, dict[str, np.ndarray]]]] = defaultdict(list)
+    for run in runs:
+        path = run.run_dir / "train_stats.csv"
+        if not path.is_file():
+            continue
+        with open(path, newline="") as f:
+            rows = list(csv.DictReader(f))
+        if not rows or not all(name in rows[0] for name in names):
+            continue
+        columns = {key: np.array([float(r[key]) for r in rows]) for key in ("timesteps", *names)}
+        by_env[run.env_id].append((run, columns))
+    out = Path(out_dir)
+    written = []
+    for env_id, entries in by_env.items():
+        out.mkdir(parents=True, exist_ok=True)
+        fig, axes = plt.subplots(1, len(names), figsize=(5.2 * len(names), 3.8), squeeze=False, constrained_layout=True)
+        for ax, name in zip(axes[0], names, strict=True):
+            for run, columns in sorted(entries, key=lambda e: (e[0].algo, e[0].seed)):
+                ax.plot(columns["timesteps"], columns[name], label=f"{run.algo} seed {run.seed}")
+            ax.set(xlabel="env steps", ylabel=name, yscale="log", title=f"{env_id}: {name}")
+            ax.legend(fontsize=8)
+        path = out / f"{env_id.replace('/', '_')}_train_stats.png"
+        fig.savefig(path, dpi=120)
+        plt.close(fig)
+        written.append(path)
+    return written

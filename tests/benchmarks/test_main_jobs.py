@@ -37,7 +37,13 @@ def test_maze_benchmark_runs_in_parallel_and_reports(tmp_path: Path) -> None:
         timeout=600,
     ).stdout
     assert re.search(r"^vlog\s+1\s+600-600\s", out, re.MULTILINE), out
-    for name in ("sb3_vlog_Maze-v0_success.png", "sb3_vlog_Maze-v0_eps_success.png", "maze_latent_pca.png"):
+    pngs = (
+        "sb3_vlog_Maze-v0_success.png",
+        "sb3_vlog_Maze-v0_eps_success.png",
+        "maze_latent_pca.png",
+        "sb3_vlog_Maze-v0_train_stats.png",
+    )
+    for name in pngs:
         assert (tmp_path / name).stat().st_size > 1000, name
     report = subprocess.run([sys.executable, script, "--report", *common], capture_output=True, text=True, check=True)
     assert re.search(r"^baseline\s+1\s", report.stdout, re.MULTILINE)

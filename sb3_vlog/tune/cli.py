@@ -8,22 +8,32 @@ Examples::
     sb3-vlog study beta --storage postgresql://user:pass@db-host:5432/studies --study-name maze-beta
     sb3-vlog study plot --study-name maze-beta --out maze_beta.png
     sb3-vlog study search --env sb3_vlog/Maze-v0 --algo vlog --steps 100000 --n-trials 50 --study-name maze-tpe
+
+Exit status: 0 when every trial this worker ran completed (or was pruned); 1 when some of them
+failed (a NaN/inf loss or return, an error: the reasons are in ``sb3-vlog study show``); 2 when
+nothing ran because of bad input, an untrusted module or a storage that cannot be used (one line
+on stderr names the problem). The env id and the hyperparameters are checked before any trial.
 """
 
 from __future__ import annotations
 
 import argparse
+import functools
+import os
 import sys
 import warnings
+from collections.abc import Callable
 from typing import Any
 
 import optuna
 from optuna.trial import FrozenTrial, TrialState
 
+from sb3_vlog.cli_errors import one_line, run_command
 from sb3_vlog.tune.storage import (
     DEFAULT_GRACE_PERIOD,
     DEFAULT_HEARTBEAT_INTERVAL,
     DEFAULT_STORAGE,
+    journal_path,
     make_storage,
     normalize_storage_url,
     redact,
@@ -80,6 +90,14 @@ def _add_worker_args(parser: argparse.ArgumentParser) -> None:
         type=int,
         default=1,
         help="torch CPU threads of this worker (default 1: start one worker per core rather than threads that contend)",
+    )
+    parser.add_argument(
+        "--trust-module",
+        action="append",
+        default=[],
+        metavar="NAME",
+        help="a module outside sb3_vlog that the study's stored settings may import (its env modules, an env id "
+        "'module:Name-v0'); by default workers import only sb3_vlog's own. Trust only studies whose storage you control.",
     )
 
 
@@ -192,18 +210,69 @@ def _load(study_name: str, storage: Any) -> optuna.Study:
         ) from None
 
 
-def _friendly(func: Any) -> Any:
-    """Bad input -> one line naming what is wrong (exit status 2) instead of a traceback."""
+def _storage_errors() -> tuple[type[BaseException], ...]:
+    errors: list[type[BaseException]] = [optuna.exceptions.StorageInternalError]
+    try:
+        import sqlalchemy.exc
 
-    def run(args: argparse.Namespace) -> int:
+        errors.append(sqlalchemy.exc.SQLAlchemyError)
+    except ImportError:  # pragma: no cover - optuna depends on sqlalchemy
+        pass
+    return tuple(errors)
+
+
+def _friendly(func: Callable[[argparse.Namespace], int]) -> Callable[[argparse.Namespace], int]:
+    """
+    One error style: bad input, an untrusted module or an unusable storage becomes one line naming
+    the problem (exit status 2) instead of a traceback (see :mod:`sb3_vlog.cli_errors`).
+    """
+
+    def call(args: argparse.Namespace) -> int:
         try:
             return int(func(args) or 0)
-        except (ValueError, ImportError) as err:
-            print(f"sb3-vlog study {args.study_command}: error: {err}", file=sys.stderr)
-            return 2
+        except _storage_errors() as err:
+            where = redact(str(getattr(args, "storage", "")))
+            raise ValueError(f"the storage {where} cannot be used: {redact(one_line(err))}") from err
 
-    run.__name__ = func.__name__
+    @functools.wraps(func)
+    def run(args: argparse.Namespace) -> int:
+        return run_command(f"sb3-vlog study {args.study_command}", call, args)
+
     return run
+
+
+def _existing_storage(args: argparse.Namespace) -> Any:
+    """The storage of a command that only reads (``show``, ``plot``): a missing file is an error, never created."""
+    url = normalize_storage_url(args.storage)
+    path = journal_path(url)
+    if path is None and url.startswith("sqlite"):
+        path = url.split(":///", 1)[-1].split("?", 1)[0]
+    if path is not None and (path in ("", ":memory:") or not os.path.isfile(path)):
+        raise ValueError(
+            f"no study storage at {path or url!r} (--storage {args.storage}); this command only reads a storage and "
+            "does not create one. Check the path, or create a study with `sb3-vlog study beta|search --env ... --steps ...`."
+        )
+    return make_storage(args.storage, None, None)
+
+
+def _trusted(args: argparse.Namespace) -> list[str]:
+    """Modules the user trusts: ``--trust-module``, and the ``--env-module`` given on this command line."""
+    return [*args.trust_module, *args.env_module]
+
+
+def _failed_trials(failed: list[FrozenTrial], ran: int) -> int:
+    """Exit status 1 with one line when trials this worker ran failed, else 0."""
+    if not failed:
+        return 0
+    first = failed[0]
+    name = first.user_attrs.get(PLAN_KEY_ATTR) or f"trial {first.number}"
+    reason = first.user_attrs.get(FAIL_REASON_ATTR, "no reason recorded")
+    print(
+        f"sb3-vlog study: error: {len(failed)} of the {ran} trial(s) this worker ran FAILED (first: trial {first.number} "
+        f"[{name}]: {one_line(Exception(reason))}); `sb3-vlog study show` lists every reason.",
+        file=sys.stderr,
+    )
+    return 1
 
 
 def _storage(args: argparse.Namespace) -> Any:
@@ -280,6 +349,7 @@ def _run_settings(args: argparse.Namespace) -> dict[str, Any]:
 def _beta(args: argparse.Namespace) -> int:
     from tqdm.auto import tqdm
 
+    from sb3_vlog.tune.checks import check_runnable
     from sb3_vlog.tune.objective import BetaObjective
     from sb3_vlog.tune.plotting import beta_study_points, format_points, plot_beta_study
 
@@ -295,9 +365,13 @@ def _beta(args: argparse.Namespace) -> int:
             if args.target_kls is not None
             else list(DEFAULT_TARGET_KLS),
         )
+        config.validate()
+        check_runnable(config, _trusted(args))  # before the study exists: a bad setting never binds its name
     storage = _storage(args)
     study, stored, created = open_study(storage, args.study_name, config, "beta")
     assert isinstance(stored, BetaStudyConfig)
+    if not created:
+        check_runnable(stored, _trusted(args))  # the stored settings, before any trial of this worker
     plan = stored.plan()
     where = redact(normalize_storage_url(args.storage))
     print(
@@ -312,9 +386,12 @@ def _beta(args: argparse.Namespace) -> int:
     def finished() -> int:
         return sum(state in ("COMPLETE", "FAIL", "PRUNED") for key, state in plan_status(study, stored).items() if key in keys)
 
+    failed: list[FrozenTrial] = []
     with tqdm(total=len(plan), initial=finished(), desc=args.study_name, unit="trial", dynamic_ncols=True) as bar:
 
         def on_trial(trial: FrozenTrial) -> None:
+            if trial.state == TrialState.FAIL:
+                failed.append(trial)
             bar.write(_trial_line(trial))
             bar.n = finished()
             bar.refresh()
@@ -328,12 +405,13 @@ def _beta(args: argparse.Namespace) -> int:
             print(f"wrote {plot_beta_study(study, args.plot)}")
         except ValueError as err:
             print(f"no plot: {err}", file=sys.stderr)
-    return 0
+    return _failed_trials(failed, report.ran)
 
 
 def _search(args: argparse.Namespace) -> int:
     from tqdm.auto import tqdm
 
+    from sb3_vlog.tune.checks import check_runnable
     from sb3_vlog.tune.objective import SearchObjective
     from sb3_vlog.tune.study import count_finished
 
@@ -352,6 +430,7 @@ def _search(args: argparse.Namespace) -> int:
             n_warmup_steps=args.n_warmup_steps,
         )
         config.validate()
+        check_runnable(config, _trusted(args))  # before the study exists: a bad setting never binds its name
     storage = _storage(args)
     # the sampler and pruner of this worker follow the study's stored config
     probe: RunSpec | None = config
@@ -363,6 +442,8 @@ def _search(args: argparse.Namespace) -> int:
         storage, args.study_name, config, "search", sampler=probe.make_sampler(args.sampler_seed), pruner=probe.make_pruner()
     )
     assert isinstance(stored, SearchConfig)
+    if not created:
+        check_runnable(stored, _trusted(args))  # the stored settings, before any trial of this worker
     objective = SearchObjective(stored, device=args.device, progress_bar=args.progress_bar)
     where = redact(normalize_storage_url(args.storage))
     print(
@@ -372,11 +453,14 @@ def _search(args: argparse.Namespace) -> int:
     )
     if objective.note:
         print(objective.note)
+    failed: list[FrozenTrial] = []
     with tqdm(
         total=stored.n_trials, initial=count_finished(study), desc=args.study_name, unit="trial", dynamic_ncols=True
     ) as bar:
 
         def on_trial(trial: FrozenTrial) -> None:
+            if trial.state == TrialState.FAIL:
+                failed.append(trial)
             bar.write(_trial_line(trial))
             bar.n = min(count_finished(study), stored.n_trials)
             bar.refresh()
@@ -384,7 +468,7 @@ def _search(args: argparse.Namespace) -> int:
         report = run_sampled_trials(study, objective, stored.n_trials, max_trials=args.max_trials, on_trial=on_trial)
     _print_report(report)
     _print_search(study, top=5)
-    return 0
+    return _failed_trials(failed, report.ran)
 
 
 def _print_search(study: optuna.Study, top: int) -> None:
@@ -402,7 +486,7 @@ def _plot(args: argparse.Namespace) -> int:
     from sb3_vlog.tune.plotting import beta_study_points, format_points, plot_beta_study
 
     _quiet_optuna()
-    study = _load(args.study_name, make_storage(args.storage, None, None))
+    study = _load(args.study_name, _existing_storage(args))
     print(format_points(beta_study_points(study)))
     out = plot_beta_study(study, args.out or f"{args.study_name}.png", title=args.title)
     print(f"wrote {out}")
@@ -413,7 +497,7 @@ def _show(args: argparse.Namespace) -> int:
     from sb3_vlog.tune.plotting import beta_study_points, format_points
 
     _quiet_optuna()
-    study = _load(args.study_name, make_storage(args.storage, None, None))
+    study = _load(args.study_name, _existing_storage(args))
     config = stored_config(study)
     if isinstance(config, BetaStudyConfig):
         print(format_points(beta_study_points(study)))

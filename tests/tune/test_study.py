@@ -52,48 +52,41 @@ def test_plan_queue_order_keys_and_validation() -> None:
 @pytest.mark.parametrize("kind", ["sqlite", "postgres"])
 def test_failing_trials_are_recorded_and_the_study_goes_on(kind: str, tmp_path: Path, study_name: str, capsys) -> None:
     url = storage_url(kind, tmp_path)
-    # adaptive run with beta_init=0 raises at construction; beta 1e300 overflows to inf in float32: NaN weights
-    args = beta_cli(url, study_name, "--betas", "1e300", "0.01", "--target-kls", "50")
-    args[args.index("--hp") + 1 : args.index("--hp") + 1] = ["beta_init=0"]
-    assert main(args) == 0
-    out = capsys.readouterr().out
+    # beta 1e300 overflows to inf in float32: the loss is NaN, training stops with a FloatingPointError
+    args = beta_cli(url, study_name, "--betas", "1e300", "0.01", "--target-kls")
+    assert main(args) == 1  # a trial failed: the worker goes on, then exits non-zero
+    captured = capsys.readouterr()
+    out = captured.out
+    assert "1 of the 2 trial(s) this worker ran FAILED" in captured.err and "beta=1e+300" in captured.err
     study = optuna.load_study(study_name=study_name, storage=make_storage(url, None, None))
     trials = {t.user_attrs[PLAN_KEY_ATTR]: t for t in study.trials}
-    assert [t.user_attrs[PLAN_KEY_ATTR] for t in sorted(study.trials, key=lambda t: t.number)] == [
-        "target_kl=50",
-        "beta=0.01",
-        "beta=1e+300",
-    ]
-    assert trials["target_kl=50"].state == TrialState.FAIL
-    assert "beta_init must be > 0" in trials["target_kl=50"].user_attrs[FAIL_REASON_ATTR]
+    assert [t.user_attrs[PLAN_KEY_ATTR] for t in sorted(study.trials, key=lambda t: t.number)] == ["beta=0.01", "beta=1e+300"]
+    reason = trials["beta=1e+300"].user_attrs[FAIL_REASON_ATTR]
     assert trials["beta=1e+300"].state == TrialState.FAIL
-    assert (
-        "NaN" in trials["beta=1e+300"].user_attrs[FAIL_REASON_ATTR]
-        or "nan" in trials["beta=1e+300"].user_attrs[FAIL_REASON_ATTR]
-    )
+    assert "FloatingPointError" in reason and "non-finite" in reason and "gradient step" in reason
     done = trials["beta=0.01"]
-    assert done.state == TrialState.COMPLETE  # after a failed trial
+    assert done.state == TrialState.COMPLETE
     assert done.value == pytest.approx(done.user_attrs["final_return"])
     assert done.user_attrs["final_beta"] == pytest.approx(0.01, rel=1e-6)  # fixed: it did not move
     assert done.user_attrs["auc_return"] == pytest.approx(np.mean(done.user_attrs["curve_mean_returns"]))
     assert done.params == {"mode": "fixed", "beta": 0.01}
-    assert "1 COMPLETE, 2 FAIL" in out
+    assert "1 COMPLETE, 1 FAIL" in out
     config = BetaStudyConfig.from_dict(study.user_attrs["sb3_vlog"]["config"])
-    assert plan_status(study, config) == {"target_kl=50": "FAIL", "beta=0.01": "COMPLETE", "beta=1e+300": "FAIL"}
+    assert plan_status(study, config) == {"beta=0.01": "COMPLETE", "beta=1e+300": "FAIL"}
 
-    # the summary table and the figure show the completed point and mark the failed ones
+    # the summary table and the figure show the completed point and mark the failed one
     points = {p.key: p for p in beta_study_points(study)}
     assert points["beta=0.01"].final_returns == done.user_attrs["final_returns"]
     assert points["beta=1e+300"].state == "FAIL" and "FloatingPointError" in points["beta=1e+300"].reason
     table = format_points(list(points.values()))
-    assert table.count("FAIL") == 2 and "beta=0.01" in table
+    assert table.count("FAIL") == 1 and "beta=0.01" in table
     png = plot_beta_study(study, tmp_path / "fig.png")
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 10_000
 
     # --retry-failed queues the failed grid points again (and only those)
-    assert sorted(requeue_failed(study, config)) == ["beta=1e+300", "target_kl=50"]
+    assert requeue_failed(study, config) == ["beta=1e+300"]
     waiting = study.get_trials(states=(TrialState.WAITING,))
-    assert sorted(t.user_attrs[PLAN_KEY_ATTR] for t in waiting) == ["beta=1e+300", "target_kl=50"]
+    assert [t.user_attrs[PLAN_KEY_ATTR] for t in waiting] == ["beta=1e+300"]
 
 
 def test_joining_uses_the_stored_config_and_refuses_a_different_one(tmp_path: Path) -> None:

@@ -5,6 +5,7 @@ from sb3_vlog.common.oracle import OracleObservationWrapper
 from sb3_vlog.common.torch_layers import MahjongCNN, MinAtarCNN, MLPEncoder
 from sb3_vlog.opd import OPDDQN
 from sb3_vlog.oracle_dqn import OracleDQN
+from sb3_vlog.ppo import AsymmetricPPO, MaskableAsymmetricPPO
 from sb3_vlog.qrdqn import VLOGQRDQN
 from sb3_vlog.suphx import SuphxDQN
 from sb3_vlog.version import __version__
@@ -14,9 +15,11 @@ __all__ = [
     "OPDDQN",
     "VLOGDQN",
     "VLOGQRDQN",
+    "AsymmetricPPO",
     "BaselineDQN",
     "MLPEncoder",
     "MahjongCNN",
+    "MaskableAsymmetricPPO",
     "MinAtarCNN",
     "OracleDQN",
     "OracleObservationWrapper",

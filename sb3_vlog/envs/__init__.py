@@ -8,7 +8,9 @@
 - ``sb3_vlog/Mahjong-v0``: one seat of Riichi Mahjong (:class:`~sb3_vlog.envs.mahjong.MahjongEnv`,
   needs ``pymahjong``);
 - ``sb3_vlog/OracleHintBandit-v0`` and ``sb3_vlog/MaskedHint-v0``: small toy tasks for tests and
-  examples (:mod:`sb3_vlog.envs.toy`).
+  examples (:mod:`sb3_vlog.envs.toy`);
+- ``sb3_vlog/NoisyPointMass-v0``: a continuous-control task, a point mass steered to a goal through
+  a noisy position sensor (:class:`~sb3_vlog.envs.point_mass.NoisyPointMassEnv`).
 
 Every env has a Dict observation with the executor under ``"observation"`` and the oracle under
 ``"oracle"``. The MinAtar and Mahjong packages are imported only when such an env is built, so this
@@ -26,6 +28,7 @@ from sb3_vlog.envs._optional import ENVS_EXTRA_HINT
 from sb3_vlog.envs.mahjong import MahjongEnv
 from sb3_vlog.envs.maze import MazeEnv
 from sb3_vlog.envs.minatar import NoisyMinAtarEnv
+from sb3_vlog.envs.point_mass import NoisyPointMassEnv
 
 NAMESPACE = "sb3_vlog"
 MINATAR_GAMES: tuple[str, ...] = ("Breakout", "Seaquest", "SpaceInvaders", "Freeway", "Asterix")
@@ -34,7 +37,8 @@ MAHJONG_ID = f"{NAMESPACE}/Mahjong-v0"
 MINATAR_IDS: dict[str, str] = {game: f"{NAMESPACE}/NoisyMinAtar-{game}-v0" for game in MINATAR_GAMES}
 HINT_BANDIT_ID = f"{NAMESPACE}/OracleHintBandit-v0"
 MASKED_HINT_ID = f"{NAMESPACE}/MaskedHint-v0"
-ENV_IDS: tuple[str, ...] = (MAZE_ID, *MINATAR_IDS.values(), MAHJONG_ID, HINT_BANDIT_ID, MASKED_HINT_ID)
+NOISY_POINT_MASS_ID = f"{NAMESPACE}/NoisyPointMass-v0"
+ENV_IDS: tuple[str, ...] = (MAZE_ID, *MINATAR_IDS.values(), MAHJONG_ID, HINT_BANDIT_ID, MASKED_HINT_ID, NOISY_POINT_MASS_ID)
 """All ids registered by this module."""
 
 
@@ -52,6 +56,7 @@ def register_envs() -> None:
     _register(MAHJONG_ID, "sb3_vlog.envs.mahjong:MahjongEnv")
     _register(HINT_BANDIT_ID, "sb3_vlog.envs.toy:OracleHintBandit")
     _register(MASKED_HINT_ID, "sb3_vlog.envs.toy:MaskedHintEnv")
+    _register(NOISY_POINT_MASS_ID, "sb3_vlog.envs.point_mass:NoisyPointMassEnv")
 
 
 register_envs()
@@ -65,8 +70,10 @@ __all__ = [
     "MASKED_HINT_ID",
     "MAZE_ID",
     "MINATAR_IDS",
+    "NOISY_POINT_MASS_ID",
     "MahjongEnv",
     "MazeEnv",
     "NoisyMinAtarEnv",
+    "NoisyPointMassEnv",
     "register_envs",
 ]

@@ -24,7 +24,7 @@ def _needs(env_id: str) -> str | None:
 
 
 def test_all_ids_registered():
-    assert len(ENV_IDS) == 9  # 7 paper envs + 2 toy tasks
+    assert len(ENV_IDS) == 10  # 7 paper envs + 2 toy tasks + the noisy point mass
     for env_id in ENV_IDS:
         assert env_id in gym.registry
     assert set(MINATAR_IDS) == {"Breakout", "Seaquest", "SpaceInvaders", "Freeway", "Asterix"}

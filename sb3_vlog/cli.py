@@ -27,7 +27,18 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
 
     :param only: register only this command group (the one being run)
     """
-    parser = argparse.ArgumentParser(prog="sb3-vlog", description="VLOG and oracle-guiding baselines for SB3.")
+    from sb3_vlog.version import __version__
+
+    parser = argparse.ArgumentParser(
+        prog="sb3-vlog",
+        description="VLOG and oracle-guiding baselines for SB3.",
+        epilog="examples:\n"
+        "  sb3-vlog train --env sb3_vlog/Maze-v0 --algo vlog baseline --seeds 0 1 --steps 100000 --jobs 2\n"
+        "  sb3-vlog plot runs --metric success --pca\n"
+        "  sb3-vlog COMMAND --help",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     subparsers = parser.add_subparsers(dest="command", metavar="COMMAND")
     subparsers.required = True
     done: set[str] = set()

@@ -32,3 +32,10 @@ def test_the_old_registry_module_still_works() -> None:
 
     assert get_method is new_get_method
     assert parse_assignments(["a.b=1"]) == {"a": {"b": 1}}
+
+
+def test_the_command_prints_its_version() -> None:
+    from sb3_vlog.version import __version__
+
+    out = subprocess.run([sys.executable, "-m", "sb3_vlog.cli", "--version"], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == f"sb3-vlog {__version__}"

@@ -289,7 +289,58 @@ def _run_verify_dataset(args: argparse.Namespace) -> int:
     return 0
 
 
-SUBCOMMANDS: list[Callable[[Any], None]] = [_add_build_dataset, _add_arena, _add_train, _add_accuracy, _add_verify_dataset]
+def _add_export_minari(sub: Any) -> None:
+    from sb3_vlog.mahjong.minari_export import DEFAULT_DATASET_ID
+
+    p = sub.add_parser(
+        "export-minari",
+        help="write a dataset as a Minari dataset (offline-RL format of the Farama Foundation)",
+        description="Write DATASET (sb3-vlog mahjong build-dataset) as the Minari dataset OUT/DATASET_ID/data: one "
+        "episode per player and hand, Dict observations (executor and oracle), actions, rewards, terminations, the "
+        "legal actions in infos['action_mask'], with metadata; then load it back with Minari's own loader. Read it "
+        "with MINARI_DATASETS_PATH=OUT and minari.load_dataset(DATASET_ID). Needs pip install 'sb3-vlog[minari]'.",
+    )
+    p.add_argument("dataset", metavar="DATASET", help="dataset directory (sb3-vlog mahjong build-dataset)")
+    p.add_argument("out", metavar="OUT", help="Minari datasets root to write into (created)")
+    p.add_argument("--dataset-id", default=DEFAULT_DATASET_ID, help=f"Minari dataset id (default {DEFAULT_DATASET_ID})")
+    p.add_argument("--data-format", default="arrow", choices=["arrow", "hdf5"], help="Minari storage (default arrow)")
+    p.add_argument("--author", default="sb3_vlog", help="Minari's author metadata")
+    p.add_argument("--author-email", default=None, help="Minari's author_email metadata (any contact)")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing Minari dataset of that id under OUT")
+    p.set_defaults(func=command("export-minari", _run_export_minari))
+
+
+def _run_export_minari(args: argparse.Namespace) -> int:
+    from sb3_vlog.mahjong.minari_export import export_minari, format_export_summary, load_exported
+
+    summary = export_minari(
+        args.dataset,
+        args.out,
+        dataset_id=args.dataset_id,
+        data_format=args.data_format,
+        author=args.author,
+        author_email=args.author_email,
+        overwrite=args.overwrite,
+    )
+    loaded = load_exported(args.out, args.dataset_id)
+    if (loaded.total_episodes, loaded.total_steps) != (summary["episodes"], summary["steps"]):
+        raise ValueError(
+            f"Minari reads {loaded.total_episodes} episodes / {loaded.total_steps} steps back, "
+            f"{summary['episodes']} / {summary['steps']} were written."
+        )
+    print(format_export_summary(summary), end="")
+    print(f"validated: minari.load_dataset reads {loaded.total_episodes} episodes, {loaded.total_steps} steps")
+    return 0
+
+
+SUBCOMMANDS: list[Callable[[Any], None]] = [
+    _add_build_dataset,
+    _add_arena,
+    _add_train,
+    _add_accuracy,
+    _add_verify_dataset,
+    _add_export_minari,
+]
 """Functions that each add one ``sb3-vlog mahjong`` sub-command; append yours to add more."""
 
 

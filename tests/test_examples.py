@@ -12,6 +12,7 @@ SMALL_ARGS: dict[str, list[str]] = {
     "maze.py": ["--steps", "600", "--out", "out"],
     "compare_methods.py": ["--steps", "400"],
     "quickstart.py": ["--steps", "400"],
+    "asym_ppo_point_mass.py": ["--steps", "1024"],
 }
 
 

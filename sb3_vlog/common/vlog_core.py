@@ -8,7 +8,7 @@ how beta and its optimizer are saved (as SB3's SAC saves ``log_ent_coef``).
 from __future__ import annotations
 
 import torch as th
-from stable_baselines3.common.type_aliases import Schedule
+from stable_baselines3.common.type_aliases import Schedule, TensorDict
 
 from sb3_vlog.common.latent import AdaptiveBeta, DiagGaussian, gaussian_kl
 
@@ -32,7 +32,7 @@ class VLOGMixin:
 
     def set_parameters(
         self,
-        load_path_or_dict: str | dict[str, dict],
+        load_path_or_dict: str | TensorDict,
         exact_match: bool = True,
         device: th.device | str = "auto",
     ) -> None:
@@ -42,11 +42,11 @@ class VLOGMixin:
         a fixed beta loaded with a ``target_kl`` starts beta's optimizer afresh.
         """
         if isinstance(load_path_or_dict, dict):
-            params = dict(load_path_or_dict)
+            params: TensorDict = dict(load_path_or_dict)
             if self.beta_coef.optimizer is None:
                 params.pop("beta_coef.optimizer", None)
             elif "beta_coef.optimizer" not in params and "beta_coef" in params:
-                params["beta_coef.optimizer"] = self.beta_coef.optimizer.state_dict()
+                params["beta_coef.optimizer"] = self.beta_coef.optimizer.state_dict()  # type: ignore[assignment]
             load_path_or_dict = params
         super().set_parameters(load_path_or_dict, exact_match=exact_match, device=device)  # type: ignore[misc]
 

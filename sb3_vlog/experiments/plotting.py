@@ -230,6 +230,7 @@ def plot_maze_pca(runs: list[RunCurve], out_dir: str | Path) -> list[Path]:
         1, len(maze_runs), figsize=(4.2 * len(maze_runs) + 1, 3.6), squeeze=False, constrained_layout=True
     )
     for ax, (algo, run) in zip(axes[0], sorted(maze_runs.items()), strict=True):
+        assert run.model_path is not None  # kept above only when it has one
         model = get_method(algo).algo_class.load(run.model_path, device="cpu")
         z, dist, cells = maze_latents(model, return_cells=True)
         xy = pca_2d(z)

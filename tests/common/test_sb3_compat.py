@@ -12,6 +12,7 @@ import torch as th
 from gymnasium import spaces
 from stable_baselines3 import HerReplayBuffer
 from stable_baselines3.common.buffers import DictReplayBuffer
+from stable_baselines3.common.callbacks import EvalCallback
 
 from sb3_vlog import VLOGDQN, VLOGQRDQN, BaselineDQN, OracleDQN, SuphxDQN
 from sb3_vlog.common.latent import LOG_SIGMA_MAX, LOG_SIGMA_MIN, GaussianLatentHead
@@ -79,7 +80,7 @@ def test_sb3_dict_replay_buffer_trains_unmasked(cls: type) -> None:
     assert model._n_updates > 0 and np.isfinite(model.last_train_stats["loss"])
 
 
-def test_her_replay_buffer_trains() -> None:
+def test_her_replay_buffer_trains_with_eval_callback_success_logging() -> None:
     model = VLOGDQN(
         "MultiInputPolicy",
         GoalHintEnv(),
@@ -88,8 +89,10 @@ def test_her_replay_buffer_trains() -> None:
         policy_kwargs=dict(hidden_size=16),
         **SMALL,
     )
-    model.learn(60)
+    evaluation = EvalCallback(GoalHintEnv(), eval_freq=30, n_eval_episodes=2, verbose=0)
+    model.learn(60, callback=evaluation)
     assert isinstance(model.replay_buffer, HerReplayBuffer) and np.isfinite(model.last_train_stats["kl"])
+    assert len(evaluation.evaluations_successes) == 2  # SB3's success logging read info["is_success"]
 
 
 def test_sb3_buffer_refused_up_front_when_masks_are_needed() -> None:

@@ -41,6 +41,21 @@ def training_episodes(run_dir: Path, max_episode_steps: int) -> tuple[int, int, 
     return sum(n < max_episode_steps for n in lengths), len(lengths), sum(lengths)
 
 
+def goal_rate_by_window(run_dir: Path, max_episode_steps: int, window: int) -> list[tuple[int, int]]:
+    """(training episodes that reached the goal, episodes) that ended in each ``window`` of env steps."""
+    with open(run_dir / "monitor.csv") as f:
+        rows = list(csv.DictReader(line for line in f if not line.startswith("#")))
+    counts: dict[int, list[int]] = {}
+    done = 0
+    for row in rows:
+        length = int(row["l"])
+        done += length
+        slot = counts.setdefault((done - 1) // window, [0, 0])
+        slot[0] += length < max_episode_steps
+        slot[1] += 1
+    return [tuple(counts.get(i, [0, 0])) for i in range(max(counts) + 1)] if counts else []  # type: ignore[misc]
+
+
 def mean_sem(values: list[float]) -> str:
     """``mean ± SEM`` over seeds (SEM 0 for one seed)."""
     arr = np.asarray(values, dtype=float)
@@ -88,9 +103,14 @@ def report(out: Path, max_episode_steps: int) -> None:
         cells = []
         for run in sorted(algo_runs, key=lambda r: r.seed):
             greedy = first_solved(run.timesteps, run.success_rates) if run.success_rates is not None else "-"
-            eps = first_solved(run.timesteps, run.eps_success_rates) if run.eps_success_rates is not None else "-"
-            cells.append(f"seed {run.seed}: {greedy} ({eps})")
+            eps_at = first_solved(run.timesteps, run.eps_success_rates) if run.eps_success_rates is not None else "-"
+            cells.append(f"seed {run.seed}: {greedy} ({eps_at})")
         print(f"  {algo:<16}" + "; ".join(cells))
+    window = 100_000
+    print(f"training episodes that reached the goal per {window:,} env steps (reached/ended):")
+    for run in sorted(runs, key=lambda r: (r.algo, r.seed)):
+        windows = goal_rate_by_window(run.run_dir, max_episode_steps, window)
+        print(f"  {run.algo:<16}seed {run.seed}: " + " ".join(f"{g}/{n}" for g, n in windows))
     written = [
         *plot_learning_curves(runs, out, metric="success"),
         *plot_learning_curves(runs, out, metric="eps_success"),

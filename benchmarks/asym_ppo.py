@@ -98,7 +98,7 @@ def report(curves: dict[str, np.ndarray], eval_every: int) -> str:
     n_seeds, n_evals = curves[METHODS[0]].shape
     lines = [f"{'steps':>8}  " + "  ".join(f"{m:>16}" for m in METHODS)]
     for i in range(n_evals):
-        cells = [f"{curves[m][:, i].mean():8.2f} ± {sem(curves[m][:, i]):5.2f}" for m in METHODS]
+        cells = [f"{curves[m][:, i].mean():.2f} ± {sem(curves[m][:, i]):.2f}" for m in METHODS]
         lines.append(f"{(i + 1) * eval_every:>8}  " + "  ".join(f"{c:>16}" for c in cells))
     final = curves["asym-ppo"][:, -1] - curves["ppo-executor"][:, -1]
     auc = curves["asym-ppo"].mean(axis=1) - curves["ppo-executor"].mean(axis=1)

@@ -13,6 +13,7 @@ from gymnasium import spaces
 from stable_baselines3 import HerReplayBuffer
 from stable_baselines3.common.buffers import DictReplayBuffer
 from stable_baselines3.common.callbacks import EvalCallback
+from stable_baselines3.common.monitor import Monitor
 
 from sb3_vlog import VLOGDQN, VLOGQRDQN, BaselineDQN, OracleDQN, SuphxDQN
 from sb3_vlog.common.latent import LOG_SIGMA_MAX, LOG_SIGMA_MIN, GaussianLatentHead
@@ -80,7 +81,7 @@ def test_sb3_dict_replay_buffer_trains_unmasked(cls: type) -> None:
     assert model._n_updates > 0 and np.isfinite(model.last_train_stats["loss"])
 
 
-def test_her_replay_buffer_trains_with_eval_callback_success_logging() -> None:
+def test_her_replay_buffer_trains_with_eval_callback_success_logging(tmp_path: Path) -> None:
     model = VLOGDQN(
         "MultiInputPolicy",
         GoalHintEnv(),
@@ -89,7 +90,7 @@ def test_her_replay_buffer_trains_with_eval_callback_success_logging() -> None:
         policy_kwargs=dict(hidden_size=16),
         **SMALL,
     )
-    evaluation = EvalCallback(GoalHintEnv(), eval_freq=30, n_eval_episodes=2, verbose=0)
+    evaluation = EvalCallback(Monitor(GoalHintEnv()), eval_freq=30, n_eval_episodes=2, log_path=str(tmp_path), verbose=0)
     model.learn(60, callback=evaluation)
     assert isinstance(model.replay_buffer, HerReplayBuffer) and np.isfinite(model.last_train_stats["kl"])
     assert len(evaluation.evaluations_successes) == 2  # SB3's success logging read info["is_success"]

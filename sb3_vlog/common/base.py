@@ -10,6 +10,7 @@ the TD target and a regularizer); the TD regression on top is the same for all, 
 
 from __future__ import annotations
 
+import contextlib
 import io
 import json
 import pathlib
@@ -35,6 +36,7 @@ from sb3_vlog.common.guards import check_finite_logs, check_int, check_range
 from sb3_vlog.common.masking import check_action_masks, get_action_masks, is_masking_supported, sample_valid_actions
 from sb3_vlog.common.oracle import DEFAULT_ORACLE_KEYS, ObservationSplit, normalize_oracle_keys
 from sb3_vlog.common.policies import OracleQPolicy
+from sb3_vlog.common.precision import autocast_context, check_precision, resolve_precision
 from sb3_vlog.common.save_util import (
     SAVED_CLASS_KEY,
     check_saved_class,
@@ -99,6 +101,11 @@ class OracleDQNBase(DQN):
     :param exploration_final_eps: final epsilon (0.1)
     :param max_grad_norm: gradient-norm clipping; ``None`` (the paper) clips nothing
     :param oracle_keys: the observation keys only available in training; every other key is executor
+    :param precision: ``"fp32"`` (default) or ``"bf16"``: the forward and backward passes of each
+        gradient step run under bf16 autocast, the weights, the optimizer state, the TD target and
+        the losses staying fp32 (see :mod:`sb3_vlog.common.precision`); several times faster for
+        wide layers on a CPU with AMX or AVX-512-BF16 units or a GPU with bf16. Where the device
+        has no bf16 units it warns once and runs in fp32. Saved with the model
     :param stats_window_size: window size for the rollout logging
     :param tensorboard_log: the log location for tensorboard (if None, no logging)
     :param policy_kwargs: additional arguments of the policy (see the policy class)
@@ -132,6 +139,7 @@ class OracleDQNBase(DQN):
         exploration_final_eps: float = 0.1,
         max_grad_norm: float | None = None,
         oracle_keys: str | tuple[str, ...] | list[str] = DEFAULT_ORACLE_KEYS,
+        precision: str = "fp32",
         stats_window_size: int = 100,
         tensorboard_log: str | None = None,
         policy_kwargs: dict[str, Any] | None = None,
@@ -170,6 +178,8 @@ class OracleDQNBase(DQN):
             check_range("max_grad_norm", max_grad_norm, 0.0, float("inf"), owner, low_open=True, hint="None clips nothing.")
         stats_window_size = check_int("stats_window_size", stats_window_size, 1, owner)
         self.oracle_keys = normalize_oracle_keys(oracle_keys)
+        self.precision = check_precision(precision, owner)
+        self._run_precision = "fp32"  # set by _setup_model (see run_precision)
         setattr(self, SAVED_CLASS_KEY, class_path(type(self)))  # saved: load() refuses a file of another class
         policy_kwargs = dict(policy_kwargs or {})
         if "oracle_keys" in policy_kwargs and normalize_oracle_keys(policy_kwargs["oracle_keys"]) != self.oracle_keys:
@@ -221,6 +231,7 @@ class OracleDQNBase(DQN):
             raise ValueError(f"action masks need a Discrete action space, got {self.action_space}.")
         self._choose_replay_buffer()
         super()._setup_model()
+        self._run_precision = resolve_precision(self.precision, self.device, type(self).__name__)
 
     def _choose_replay_buffer(self) -> None:
         """Default to a buffer that stores next-state masks; refuse a custom one that cannot when masks are used."""
@@ -380,10 +391,11 @@ class OracleDQNBase(DQN):
 
         for _ in range(gradient_steps):
             data: OracleReplayBufferSamples = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env)  # type: ignore[assignment,union-attr]
-            terms = self.value_terms(data)
-            assert terms.target is not None
-            q_loss = self.value_loss(terms, data)  # mean_batch 0.5 * (Q[a] - y)^2 (distributional methods: theirs)
-            loss = q_loss + terms.regularizer  # VLOG, Eq. 2: L = L_Q + beta * KL
+            with self.autocast():  # precision="bf16": the networks in bf16, their outputs and the losses in fp32
+                terms = self.value_terms(data)
+                assert terms.target is not None
+                q_loss = self.value_loss(terms, data)  # mean_batch 0.5 * (Q[a] - y)^2 (distributional methods: theirs)
+                loss = q_loss + terms.regularizer  # VLOG, Eq. 2: L = L_Q + beta * KL
             self._gradient_step(loss)
             self._after_gradient_step(terms)  # VLOG, Eq. 3: the beta step
             for name, value in {"loss": loss, "q_loss": q_loss, **terms.logs}.items():
@@ -392,6 +404,19 @@ class OracleDQNBase(DQN):
         self._n_updates += gradient_steps
         self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
         self._record_means(logs)
+
+    def autocast(self) -> contextlib.AbstractContextManager[Any]:
+        """
+        The context of a gradient step's forward pass (the backward pass follows its dtypes): bf16
+        autocast with ``precision="bf16"`` on a device with bf16 units, else nothing. Online
+        (:meth:`train`) and offline (``sb3_vlog.offline``) training both run their losses in it.
+        """
+        return autocast_context(self._run_precision, self.device)
+
+    @property
+    def run_precision(self) -> str:
+        """The precision the gradient steps run in: ``precision``, or ``"fp32"`` where the device has no bf16 units."""
+        return self._run_precision
 
     def _optimizers(self) -> list[th.optim.Optimizer]:
         """Every optimizer that follows the learning-rate schedule."""
@@ -447,7 +472,7 @@ class OracleDQNBase(DQN):
         )
 
     def _excluded_save_params(self) -> list[str]:
-        return [*super()._excluded_save_params(), "_last_action_masks", "split"]
+        return [*super()._excluded_save_params(), "_last_action_masks", "split", "_run_precision"]
 
     @classmethod
     def _expected_policy_module(cls) -> str | None:

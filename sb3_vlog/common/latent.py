@@ -37,7 +37,8 @@ class DiagGaussian(NamedTuple):
 class GaussianLatentHead(nn.Module):
     """
     ``features -> Linear(hidden) + ReLU -> (mu = Linear(hidden, d_z), log_sigma = Linear(hidden, d_z) - 1)``,
-    log_sigma clamped to [:data:`LOG_SIGMA_MIN`, :data:`LOG_SIGMA_MAX`] = [-20, 2]. The authors do not
+    log_sigma clamped to [:data:`LOG_SIGMA_MIN`, :data:`LOG_SIGMA_MAX`] = [-20, 2], both in fp32
+    (also under bf16 autocast, see :mod:`sb3_vlog.common.precision`). The authors do not
     clamp; at the paper's input scales log_sigma stays well inside the bounds, so the clamp changes
     nothing there, while an input far from unit scale (e.g. raw values up to 255) no longer makes
     ``exp(log_sigma)`` and the KL overflow to infinity.
@@ -55,7 +56,9 @@ class GaussianLatentHead(nn.Module):
 
     def forward(self, features: th.Tensor) -> DiagGaussian:
         h = self.hidden(features)
-        return DiagGaussian(self.mu(h), (self.log_sigma(h) + LOG_SIGMA_OFFSET).clamp(LOG_SIGMA_MIN, LOG_SIGMA_MAX))
+        # in fp32 (a no-op unless under bf16 autocast): the sample, the clamp and the KL's exp/log terms
+        mu, log_sigma = self.mu(h).float(), self.log_sigma(h).float()
+        return DiagGaussian(mu, (log_sigma + LOG_SIGMA_OFFSET).clamp(LOG_SIGMA_MIN, LOG_SIGMA_MAX))
 
 
 class DeterministicLatentHead(nn.Module):

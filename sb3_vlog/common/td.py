@@ -32,4 +32,4 @@ def double_dqn_target(
     with th.no_grad():
         best = apply_action_mask(next_q_online, next_action_masks).argmax(dim=1, keepdim=True)
         next_value = apply_action_mask(next_q_target, next_action_masks).gather(1, best)
-        return rewards + (1.0 - dones) * gamma * next_value
+        return rewards + (1.0 - dones) * gamma * next_value.float()  # fp32, also under bf16 autocast

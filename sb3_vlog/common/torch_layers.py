@@ -162,7 +162,8 @@ class MahjongCNN(BaseFeaturesExtractor):
 class DuelingDecoder(nn.Module):
     """
     The Q decoder shared by prior and posterior: ``z -> [Linear(hidden) + ReLU] x len(net_arch)``,
-    then a dueling head ``Q = V + A - mean(A)`` (mean over all actions).
+    then a dueling head ``Q = V + A - mean(A)`` (mean over all actions), computed and returned in
+    fp32 also under bf16 autocast (see :mod:`sb3_vlog.common.precision`).
 
     :param input_dim: size of the latent z
     :param n_actions: number of discrete actions
@@ -189,5 +190,5 @@ class DuelingDecoder(nn.Module):
 
     def forward(self, z: th.Tensor) -> th.Tensor:
         h = self.body(z)
-        advantage = self.advantage(h)
-        return self.value(h) + advantage - advantage.mean(dim=1, keepdim=True)
+        advantage = self.advantage(h).float()  # Q in fp32, also under bf16 autocast (a no-op otherwise)
+        return self.value(h).float() + advantage - advantage.mean(dim=1, keepdim=True)

@@ -4,7 +4,7 @@ One gradient step::
 
     progress          model._current_progress_remaining = 1 - step / n_steps   (lr schedule, Suphx's gates)
     batch             dataset.sample(batch_size, "train", augment)
-    loss, terms       objective(model, batch)            # from model.value_terms(...)
+    loss, terms       objective(model, batch)            # from model.value_terms(...), in model.autocast()
     step              model._gradient_step(loss); model._after_gradient_step(terms)   # VLOG: beta step
     target            hard copy (tau = 1) every target_update_interval gradient steps
 
@@ -154,7 +154,8 @@ class OfflineTrainer:
         model.policy.set_training_mode(True)
         data = self.dataset.sample(model.batch_size, split="train", augment=self.augment, device=model.device)
         # its first six fields are OracleReplayBufferSamples'; the objectives also read its action_masks
-        out = self.objective(model, cast(OracleReplayBufferSamples, data))
+        with model.autocast():  # precision="bf16": the networks in bf16, their outputs and the losses in fp32
+            out = self.objective(model, cast(OracleReplayBufferSamples, data))
         model._gradient_step(out.loss)
         model._after_gradient_step(out.terms)  # VLOG, Eq. 3: the beta step on the same batch
         model._n_updates += 1

@@ -49,8 +49,8 @@ class QuantileDuelingDecoder(DuelingDecoder):
     def forward(self, z: th.Tensor) -> th.Tensor:
         """The quantiles, (batch, n_quantiles, n_actions)."""
         h = self.body(z)
-        value = self.value(h).unsqueeze(-1)
-        advantage = self.advantage(h).view(-1, self.n_quantiles, self.n_actions)
+        value = self.value(h).float().unsqueeze(-1)  # the quantiles in fp32, also under bf16 autocast
+        advantage = self.advantage(h).float().view(-1, self.n_quantiles, self.n_actions)
         return value + advantage - advantage.mean(dim=2, keepdim=True)
 
 

@@ -19,7 +19,7 @@ def success_rate(model: VLOGDQN, n: int = 400) -> float:
     return hits / n
 
 
-def train(posterior_input: str, seed: int) -> VLOGDQN:
+def train(posterior_input: str, seed: int, precision: str = "fp32") -> VLOGDQN:
     model = VLOGDQN(
         "MultiInputPolicy",
         OracleHintBandit(),
@@ -29,14 +29,16 @@ def train(posterior_input: str, seed: int) -> VLOGDQN:
         batch_size=64,
         seed=seed,
         policy_kwargs=dict(hidden_size=64, posterior_input=posterior_input),
+        precision=precision,
     )
     return model.learn(BUDGET)
 
 
 @pytest.mark.slow
-def test_vlog_beats_the_no_oracle_ablation_on_the_hint_bandit() -> None:
-    vlog = success_rate(train("oracle", seed=0))
-    no_oracle = success_rate(train("executor", seed=0))
+@pytest.mark.parametrize("precision", ["fp32", "bf16"])  # bf16: learning stays intact (falls back to fp32 without bf16 units)
+def test_vlog_beats_the_no_oracle_ablation_on_the_hint_bandit(precision: str) -> None:
+    vlog = success_rate(train("oracle", seed=0, precision=precision))
+    no_oracle = success_rate(train("executor", seed=0, precision=precision))
     assert vlog >= THRESHOLD, f"VLOG success {vlog:.3f} < {THRESHOLD} after {BUDGET} steps"
     assert no_oracle < THRESHOLD, (
         f"no-oracle ablation reached {no_oracle:.3f} >= {THRESHOLD}: the task no longer needs the oracle"

@@ -6,7 +6,7 @@ import torch as th
 from gymnasium import spaces
 from stable_baselines3.common.policies import BasePolicy
 
-from sb3_vlog import VLOGDQN, BaselineDQN, MinAtarCNN
+from sb3_vlog import VLOGDQN, BaselineDQN, MahjongCNN, MinAtarCNN
 from sb3_vlog.common.latent import AdaptiveBeta
 from sb3_vlog.envs.toy import OracleHintBandit
 
@@ -125,3 +125,26 @@ def test_fused_adam_only_where_the_installed_torch_has_it(monkeypatch) -> None:
     monkeypatch.setattr(policies, "_FUSED_ADAM", {})
     fused = VLOGDQN("MultiInputPolicy", OracleHintBandit(), policy_kwargs=dict(hidden_size=8), device="cpu")
     assert fused.policy.optimizer.defaults["fused"] == policies.fused_adam_supported("cpu")
+
+
+@pytest.mark.parametrize("batch", [1, 16])
+@pytest.mark.parametrize("dict_space", [True, False])
+def test_mahjong_cnn_equals_its_layers(batch: int, dict_space: bool) -> None:
+    if dict_space:
+        space = spaces.Dict({"a": spaces.Box(0, 1, (93, 34), bool), "b": spaces.Box(0, 1, (18, 34), bool)})
+        obs = {"a": th.randint(0, 2, (batch, 93, 34)).float(), "b": th.randint(0, 2, (batch, 18, 34)).float()}
+        joined = th.cat([obs["a"], obs["b"]], dim=1)
+    else:
+        space = spaces.Box(0, 1, (93, 34), np.float32)
+        obs = joined = th.rand(batch, 93, 34)
+    cnn = MahjongCNN(space)
+    fast = cnn(obs)
+    fast.pow(2).sum().backward()
+    fast_grads = [p.grad.clone() for p in cnn.parameters()]
+    cnn.zero_grad()
+    ref = cnn.cnn(joined)  # the plain Sequential of the paper's layers
+    ref.pow(2).sum().backward()
+    assert fast.shape == ref.shape == (batch, cnn.features_dim)
+    th.testing.assert_close(fast, ref, rtol=1e-5, atol=1e-6)
+    for p, g in zip(cnn.parameters(), fast_grads, strict=True):
+        th.testing.assert_close(g, p.grad, rtol=1e-4, atol=1e-5)

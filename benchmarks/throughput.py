@@ -8,6 +8,9 @@ cannot read a Dict observation, so it gets the executor frame only (a wrapper dr
 and a ``[256, 256]`` Q head on the CNN; it stays SB3's DQN (max-target, gradient clipping at 10),
 while VLOGDQN and BaselineDQN compute the paper's double-DQN target. ``--algos ... dqn-plain`` adds
 SB3's DQN on the plain ``nn.Sequential`` of the same layers (how one would write the CNN for SB3).
+``--precision bf16`` builds VLOGDQN and BaselineDQN with ``precision="bf16"`` (the forward and
+backward passes of their gradient steps under bf16 autocast, see :mod:`sb3_vlog.common.precision`;
+SB3's DQN stays fp32, as it is); ``--algos ... vlog-fp32`` adds VLOGDQN in fp32 beside them.
 
 Each algorithm first fills its buffer with ``--warmup`` random-action steps (``learning_starts``);
 the clock starts after the warm-up and runs over the next ``--steps`` env steps, which include the
@@ -17,7 +20,8 @@ chunks, the algorithms taking turns, so that a change of load on a shared machin
 
 Each line gives env steps per wall-clock second and, beside it, per CPU-second of this process.
 The last line is ``vlog/dqn speed ratio: X`` (VLOGDQN's wall-clock env steps/s over DQN's); with
-``--env maze`` a line ``vlog maze env steps/s: X`` follows.
+``--env maze`` a line ``vlog maze env steps/s: X`` follows. With ``--precision bf16`` and
+``vlog-fp32`` a line ``vlog bf16/fp32 speed ratio: X`` comes before it.
 
 Usage::
 
@@ -26,6 +30,7 @@ Usage::
     python benchmarks/throughput.py --algos vlog dqn     # a subset, in this order
     python benchmarks/throughput.py --rounds 4           # round-robin chunks on a busy machine
     python benchmarks/throughput.py --env maze --algos vlog baseline   # last line: vlog maze env steps/s: X
+    python benchmarks/throughput.py --precision bf16 --algos dqn vlog vlog-fp32 --rounds 4   # VLOGDQN in bf16
 """
 
 from __future__ import annotations
@@ -44,13 +49,25 @@ from tqdm import tqdm
 
 import sb3_vlog.envs  # noqa: F401  (registers the env ids)
 from sb3_vlog import VLOGDQN, BaselineDQN, MinAtarCNN
+from sb3_vlog.common.precision import PRECISIONS
 from sb3_vlog.registry import env_defaults
 
 ENV_IDS = {"minatar": "sb3_vlog/NoisyMinAtar-Breakout-v0", "maze": "sb3_vlog/Maze-v0"}
 EXECUTOR_KEY = "observation"
-ALGOS = ("dqn", "vlog", "baseline", "dqn-plain")
+ALGOS = ("dqn", "vlog", "baseline", "dqn-plain", "vlog-fp32")
 DEFAULT_ALGOS = ("dqn", "vlog", "baseline")
-LABELS = {"dqn": "SB3 DQN", "vlog": "VLOGDQN", "baseline": "BaselineDQN", "dqn-plain": "SB3 DQN (plain CNN)"}
+LABELS = {
+    "dqn": "SB3 DQN",
+    "vlog": "VLOGDQN",
+    "baseline": "BaselineDQN",
+    "dqn-plain": "SB3 DQN (plain CNN)",
+    "vlog-fp32": "VLOGDQN (fp32)",
+}
+
+
+def label(algo: str, args: argparse.Namespace) -> str:
+    """The printed name of ``algo``: with ``--precision bf16``, VLOGDQN and BaselineDQN say so."""
+    return f"{LABELS[algo]} (bf16)" if algo in ("vlog", "baseline") and args.precision == "bf16" else LABELS[algo]
 
 
 class PlainMinAtarCNN(MinAtarCNN):
@@ -177,10 +194,11 @@ def make_model(algo: str, args: argparse.Namespace) -> BaseAlgorithm:
         policy_kwargs = dict(env_defaults(env_id))
     else:
         policy_kwargs = dict(features_extractor_class=MinAtarCNN, hidden_size=256)
-    if algo == "vlog":
-        return VLOGDQN("MultiInputPolicy", env, policy_kwargs=policy_kwargs, **settings)
+    if algo in ("vlog", "vlog-fp32"):
+        precision = args.precision if algo == "vlog" else "fp32"
+        return VLOGDQN("MultiInputPolicy", env, policy_kwargs=policy_kwargs, precision=precision, **settings)
     if algo == "baseline":
-        return BaselineDQN("MultiInputPolicy", env, policy_kwargs=policy_kwargs, **settings)
+        return BaselineDQN("MultiInputPolicy", env, policy_kwargs=policy_kwargs, precision=args.precision, **settings)
     raise ValueError(f"unknown algorithm {algo!r}; choose from {list(ALGOS)}.")
 
 
@@ -206,7 +224,8 @@ class TimedRun:
         if self.model is None:
             self.model = make_model(self.algo, self.args)
             total = self.args.warmup + self.args.steps
-            self.timer = TimedSteps(self.args.warmup, total, LABELS[self.algo], cuda=self.model.device.type == "cuda")
+            cuda = self.model.device.type == "cuda"
+            self.timer = TimedSteps(self.args.warmup, total, label(self.algo, self.args), cuda=cuda)
             self.model.learn(self.args.warmup + steps, callback=self.timer)
         else:
             self.model.learn(steps, callback=self.timer, reset_num_timesteps=False)
@@ -231,6 +250,12 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     parser.add_argument("--threads", type=int, default=1, help="torch.set_num_threads")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument(
+        "--precision",
+        choices=PRECISIONS,
+        default="fp32",
+        help="precision of VLOGDQN and BaselineDQN (bf16: their gradient steps under bf16 autocast); SB3's DQN stays fp32",
+    )
+    parser.add_argument(
         "--rounds",
         type=int,
         default=1,
@@ -242,7 +267,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         nargs="+",
         choices=ALGOS,
         default=list(DEFAULT_ALGOS),
-        help="which to run, in this order (dqn-plain: SB3's DQN on the CNN's plain nn.Sequential)",
+        help="which to run, in this order (dqn-plain: SB3's DQN on the CNN's plain nn.Sequential; "
+        "vlog-fp32: VLOGDQN in fp32 whatever --precision)",
     )
     args = parser.parse_args(argv)
     if args.steps < 1 or args.warmup < 1:
@@ -270,7 +296,8 @@ def main(argv: list[str] | None = None) -> dict[str, Throughput]:
     th.set_num_threads(args.threads)
     print(
         f"{ENV_IDS[args.env]}, device={args.device}, torch threads={args.threads}, warm-up {args.warmup:,} steps, "
-        f"timed {args.steps:,} steps in {args.rounds} round(s), batch 128, train_freq 4, buffer {args.buffer_size:,}"
+        f"timed {args.steps:,} steps in {args.rounds} round(s), batch 128, train_freq 4, buffer {args.buffer_size:,}, "
+        f"precision {args.precision}"
     )
     runs = {algo: TimedRun(algo, args) for algo in args.algos}
     chunks = [len(part) for part in np.array_split(np.arange(args.steps), args.rounds)]
@@ -280,9 +307,12 @@ def main(argv: list[str] | None = None) -> dict[str, Throughput]:
             run.advance(chunk)
             if i == len(chunks) - 1:
                 results[algo] = run.throughput()
-                print(f"{LABELS[algo]:<20} {results[algo].wall:8.1f} env steps/s   ({results[algo].cpu:.1f} per CPU-second)")
+                name = label(algo, args)
+                print(f"{name:<20} {results[algo].wall:8.1f} env steps/s   ({results[algo].cpu:.1f} per CPU-second)")
     if "vlog" in results and "dqn-plain" in results:
         print(f"vlog/dqn(plain CNN) speed ratio: {results['vlog'].wall / results['dqn-plain'].wall:.2f}")
+    if args.precision == "bf16" and "vlog" in results and "vlog-fp32" in results:
+        print(f"vlog bf16/fp32 speed ratio: {results['vlog'].wall / results['vlog-fp32'].wall:.2f}")
     if "vlog" in results and "dqn" in results:
         print(f"vlog/dqn speed ratio: {results['vlog'].wall / results['dqn'].wall:.2f}")
     if args.env == "maze" and "vlog" in results:

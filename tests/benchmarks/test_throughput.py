@@ -89,3 +89,21 @@ def test_maze_run_prints_the_maze_figure_last() -> None:
     vlog = next(float(m.group(1)) for line in lines if (m := re.match(r"^VLOGDQN\s+([0-9.]+) env steps/s", line)))
     last = re.fullmatch(r"vlog maze env steps/s: ([0-9.]+)", lines[-1])
     assert last and float(last.group(1)) == pytest.approx(vlog, abs=0.06)
+
+
+def test_bf16_run_labels_the_precision_and_prints_its_ratio() -> None:
+    pytest.importorskip("minatar")
+    args = ["--steps", "8", "--warmup", "128", "--buffer-size", "500", "--precision", "bf16"]
+    args += ["--algos", "dqn", "vlog", "vlog-fp32"]
+    out = subprocess.run([sys.executable, str(SCRIPT), *args], capture_output=True, text=True, check=True, timeout=300)
+    lines = out.stdout.strip().splitlines()
+    assert lines[0].endswith("precision bf16")
+    names = [re.split(r"\s{2,}", line.strip())[0] for line in lines[1:4]]
+    assert names == ["SB3 DQN", "VLOGDQN (bf16)", "VLOGDQN (fp32)"]
+    assert re.fullmatch(r"vlog bf16/fp32 speed ratio: [0-9.]+", lines[-2])
+    assert re.fullmatch(r"vlog/dqn speed ratio: [0-9.]+", lines[-1])
+    bench = load_script()
+    parsed = bench.parse_args(["--precision", "bf16"])
+    assert bench.make_model("vlog", parsed).precision == "bf16"
+    assert bench.make_model("vlog-fp32", parsed).precision == "fp32"
+    assert bench.make_model("baseline", parsed).precision == "bf16"

@@ -15,7 +15,7 @@ What needs the precision stays in fp32:
 - acting (``predict``) and evaluation, which run outside the gradient step, in fp32.
 
 bf16 has fp32's exponent range, so no loss scaling is needed. Where the device has no bf16 units
-(a CPU without the ``amx_bf16`` or ``avx512_bf16`` flag, a GPU without bf16 support, another
+(a CPU without the ``amx_bf16`` or ``avx512_bf16`` flag, a GPU older than Ampere, another
 device), bf16 would be emulated and slower than fp32: the option then warns once and runs in fp32.
 """
 
@@ -75,6 +75,14 @@ def _cpu_flags() -> set[str]:
     return set()
 
 
+def _cuda_bf16_native() -> bool:
+    """Whether the current GPU computes bf16 natively (Ampere or newer, ROCm), not by emulation."""
+    try:
+        return bool(th.cuda.is_bf16_supported(including_emulation=False))
+    except TypeError:  # torch < 2.3 has no including_emulation (and counts native support only)
+        return bool(th.cuda.is_bf16_supported())
+
+
 def bf16_support(device: th.device | str) -> tuple[bool, str]:
     """
     Whether ``device`` computes in bf16 natively, and if not, why.
@@ -84,9 +92,9 @@ def bf16_support(device: th.device | str) -> tuple[bool, str]:
     """
     device = th.device(device)
     if device.type == "cuda":
-        if th.cuda.is_available() and th.cuda.is_bf16_supported():
+        if th.cuda.is_available() and _cuda_bf16_native():
             return True, ""
-        return False, "this GPU has no bf16 support (torch.cuda.is_bf16_supported() is False)"
+        return False, "this GPU has no native bf16 (torch.cuda.is_bf16_supported(including_emulation=False) is False)"
     if device.type == "cpu":
         if not th.backends.mkldnn.is_available():
             return False, "this torch build has no oneDNN (torch.backends.mkldnn), which runs CPU bf16 kernels"

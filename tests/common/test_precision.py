@@ -152,3 +152,23 @@ def test_other_devices_fall_back(monkeypatch: pytest.MonkeyPatch) -> None:
     assert resolve_precision("fp32", "meta", "X") == "fp32"
     if not th.cuda.is_available():
         assert bf16_support("cuda")[0] is False
+
+
+def test_the_cuda_check_counts_native_bf16_only(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The CUDA branch as far as a CPU-only machine can check it: native bf16 only, never emulation."""
+    asked: list[bool] = []
+
+    def is_bf16_supported(including_emulation: bool = True) -> bool:
+        asked.append(including_emulation)
+        return native
+
+    monkeypatch.setattr(th.cuda, "is_available", lambda: True)
+    monkeypatch.setattr(th.cuda, "is_bf16_supported", is_bf16_supported)
+    native = True
+    assert bf16_support("cuda:0") == (True, "")
+    native = False
+    supported, reason = bf16_support("cuda")
+    assert not supported and "no native bf16" in reason
+    assert asked == [False, False]
+    with precision_module.autocast_context("fp32", "cuda"):  # fp32: no autocast, on any device
+        pass

@@ -33,22 +33,23 @@ from sb3_vlog.registry import get_method
 MAZE_ID = "sb3_vlog/Maze-v0"
 
 
+def episode_lengths(run_dir: Path) -> list[int]:
+    """The lengths of a run's training episodes, from its monitor.csv."""
+    with open(run_dir / "monitor.csv") as f:
+        return [int(row["l"]) for row in csv.DictReader(line for line in f if not line.startswith("#"))]
+
+
 def training_episodes(run_dir: Path, max_episode_steps: int) -> tuple[int, int, int]:
     """(training episodes that reached the goal, training episodes, env steps) from a run's monitor.csv."""
-    with open(run_dir / "monitor.csv") as f:
-        rows = list(csv.DictReader(line for line in f if not line.startswith("#")))
-    lengths = [int(row["l"]) for row in rows]
+    lengths = episode_lengths(run_dir)
     return sum(n < max_episode_steps for n in lengths), len(lengths), sum(lengths)
 
 
 def goal_rate_by_window(run_dir: Path, max_episode_steps: int, window: int) -> list[tuple[int, int]]:
     """(training episodes that reached the goal, episodes) that ended in each ``window`` of env steps."""
-    with open(run_dir / "monitor.csv") as f:
-        rows = list(csv.DictReader(line for line in f if not line.startswith("#")))
     counts: dict[int, list[int]] = {}
     done = 0
-    for row in rows:
-        length = int(row["l"])
+    for length in episode_lengths(run_dir):
         done += length
         slot = counts.setdefault((done - 1) // window, [0, 0])
         slot[0] += length < max_episode_steps
@@ -144,10 +145,9 @@ def main() -> None:
         return
     if args.resume:
         requests = [
-            RunRequest(MAZE_ID, c["algo"], c["seed"], c["steps"], str(p.parent), resume=True)
+            RunRequest.resume_of(p.parent)
             for p in sorted(out.rglob("config.json"))
             if not (p.parent / "result.json").is_file()
-            for c in [json.loads(p.read_text())]
         ]
     else:
         learning_starts = args.learning_starts if args.learning_starts is not None else min(50_000, args.steps // 10)

@@ -149,7 +149,7 @@ def _train_requests(args: argparse.Namespace) -> list[RunRequest]:
             raise FileNotFoundError(f"--resume: these runs have no checkpoint to continue from: {', '.join(missing)}.")
         if not dirs:
             raise ValueError(f"--resume {' '.join(args.resume)}: every run there has already finished (result.json).")
-        return [_resume_request(d, args.device) for d in dirs]
+        return [RunRequest.resume_of(d, args.device) for d in dirs]
     if args.env is None or args.algo is None or args.steps is None:
         raise ValueError("--env, --algo and --steps are required (or --resume DIR to continue runs).")
     if args.steps < 1:
@@ -219,23 +219,6 @@ def _remove_run(out: Path) -> None:
         (out / name).unlink(missing_ok=True)
     for name in RUN_DIRS:
         shutil.rmtree(out / name, ignore_errors=True)
-
-
-def _resume_request(run_dir: Path, device: str) -> RunRequest:
-    import json
-
-    from sb3_vlog.experiments.parallel import RunRequest
-
-    config = json.loads((run_dir / "config.json").read_text())
-    return RunRequest(
-        env_id=config["env_id"],
-        algo=config["algo"],
-        seed=config["seed"],
-        steps=config["steps"],
-        out_dir=str(run_dir),
-        device=device,
-        resume=True,
-    )
 
 
 def _plot(args: argparse.Namespace) -> int:

@@ -61,6 +61,14 @@ class RunRequest:
     checkpoint_freq: int | None = None
     resume: bool = False
 
+    @classmethod
+    def resume_of(cls, run_dir: str | Path, device: str = "auto") -> RunRequest:
+        """The request that continues the run in ``run_dir`` (what it is comes from its ``config.json``)."""
+        import json
+
+        config = json.loads((Path(run_dir) / "config.json").read_text())
+        return cls(config["env_id"], config["algo"], config["seed"], config["steps"], str(run_dir), device=device, resume=True)
+
     @property
     def label(self) -> str:
         """``algo/seed``, as in the progress line."""

@@ -84,7 +84,7 @@ class ExperimentResult:
 
 def default_eval_freq(steps: int) -> int:
     """A study's evaluation interval: the paper's ``max(T / 200, 5000)``, but at least 10 evaluations in a short run."""
-    return max(1, min(max(steps // 200, 5000), steps // 10))
+    return max(1, min(paper_eval_freq(steps), steps // 10))
 
 
 def make_env(

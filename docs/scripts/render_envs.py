@@ -21,7 +21,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from sb3_vlog.envs import MINATAR_GAMES
-from sb3_vlog.envs.mahjong import EXECUTOR_CHANNELS, MahjongEnv
+from sb3_vlog.envs.mahjong import EXECUTOR_CHANNELS, SingleSeatMahjongEnv
 from sb3_vlog.envs.maze import GOAL, START, MazeEnv
 from sb3_vlog.envs.minatar import NoisyMinAtarEnv, frame_to_rgb
 
@@ -77,7 +77,7 @@ def render_minatar(out: Path, seed: int) -> Path:
 
 
 def render_mahjong(out: Path, seed: int) -> Path:
-    env = MahjongEnv()
+    env = SingleSeatMahjongEnv()
     obs, _ = env.reset(seed=seed)
     rng = np.random.default_rng(seed)
     for _ in range(8):  # a few turns in, so that rivers are not empty

@@ -7,13 +7,13 @@ from typing import ClassVar
 import torch as th
 
 from sb3_vlog.baseline.policies import BaselinePolicy
-from sb3_vlog.common.base import OracleDQNBase, ValueTerms
+from sb3_vlog.common.base import GuidedDQNBase, ValueTerms
 from sb3_vlog.common.buffers import OracleReplayBufferSamples, next_action_masks_of
 from sb3_vlog.common.policies import DeterministicQNetwork, DeterministicQPolicy
 from sb3_vlog.common.td import double_dqn_target
 
 
-class BaselineDQN(OracleDQNBase):
+class BaselineDQN(GuidedDQNBase):
     """
     The Baseline of the VLOG paper (Sec. 5.2, App. A): the executor observation, a deterministic
     latent layer (Linear(hidden)+ReLU), the same dueling decoder, and the double-DQN TD loss only.
@@ -25,7 +25,7 @@ class BaselineDQN(OracleDQNBase):
     :param policy: ``"MultiInputPolicy"`` or a policy class
     :param env: the environment (Dict observations: executor keys + ``oracle_keys``)
     :param kwargs: the DQN hyperparameters with the paper's defaults, see
-        :class:`~sb3_vlog.common.base.OracleDQNBase`
+        :class:`~sb3_vlog.common.base.GuidedDQNBase`
     """
 
     policy_aliases: ClassVar[dict[str, type[DeterministicQPolicy]]] = {"MultiInputPolicy": BaselinePolicy}  # type: ignore[assignment]

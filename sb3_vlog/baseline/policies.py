@@ -12,7 +12,7 @@ from sb3_vlog.common.policies import DeterministicQPolicy
 
 
 class BaselinePolicy(DeterministicQPolicy):
-    """The Baseline: executor keys only (App. A). Arguments as :class:`~sb3_vlog.common.policies.OracleQPolicy`."""
+    """The Baseline: executor keys only (App. A). Arguments as :class:`~sb3_vlog.common.policies.GuidedQPolicy`."""
 
 
 class OraclePolicy(DeterministicQPolicy):

@@ -3,9 +3,9 @@
 It holds what the methods share and nothing of their losses: the Dict observation contract,
 the paper's default hyperparameters, action masks (epsilon-random actions, greedy argmax and the
 stored next-state mask for the bootstrap target), the replay-buffer choice and the gradient step.
-Each method adds its :meth:`~OracleDQNBase.value_terms` (its part of the update rule: the Q-values,
+Each method adds its :meth:`~GuidedDQNBase.value_terms` (its part of the update rule: the Q-values,
 the TD target and a regularizer); the TD regression on top is the same for all, online
-(:meth:`~OracleDQNBase.train`) and offline (``sb3_vlog.offline``).
+(:meth:`~GuidedDQNBase.train`) and offline (``sb3_vlog.offline``).
 """
 
 from __future__ import annotations
@@ -32,10 +32,11 @@ from sb3_vlog.common.buffers import (
     next_action_masks_of,
 )
 from sb3_vlog.common.compact_buffer import CompactDictReplayBuffer, compact_buffer_supported
+from sb3_vlog.common.deprecation import renamed_attributes
 from sb3_vlog.common.guards import check_finite_logs, check_int, check_range
 from sb3_vlog.common.masking import check_action_masks, get_action_masks, is_masking_supported, sample_valid_actions
 from sb3_vlog.common.oracle import DEFAULT_ORACLE_KEYS, ObservationSplit, normalize_oracle_keys
-from sb3_vlog.common.policies import OracleQPolicy
+from sb3_vlog.common.policies import GuidedQPolicy
 from sb3_vlog.common.precision import autocast_context, check_precision, resolve_precision
 from sb3_vlog.common.save_util import (
     SAVED_CLASS_KEY,
@@ -46,7 +47,7 @@ from sb3_vlog.common.save_util import (
 )
 from sb3_vlog.common.td import double_dqn_target
 
-SelfOracleDQNBase = TypeVar("SelfOracleDQNBase", bound="OracleDQNBase")
+SelfGuidedDQNBase = TypeVar("SelfGuidedDQNBase", bound="GuidedDQNBase")
 
 MASK_AWARE_BUFFERS: tuple[type[ReplayBuffer], ...] = (MaskedDictReplayBuffer, CompactDictReplayBuffer)
 """Replay buffers that store the next state's action mask (``store_action_masks`` keyword)."""
@@ -70,7 +71,7 @@ class ValueTerms(NamedTuple):
     logs: dict[str, th.Tensor]
 
 
-class OracleDQNBase(DQN):
+class GuidedDQNBase(DQN):
     """
     Base of sb3_vlog's DQN-family algorithms, with the VLOG paper's defaults (App. B).
 
@@ -115,12 +116,12 @@ class OracleDQNBase(DQN):
     :param _init_setup_model: whether or not to build the network at the creation of the instance
     """
 
-    policy: OracleQPolicy  # type: ignore[assignment]
-    policy_aliases: ClassVar[dict[str, type[OracleQPolicy]]] = {}  # type: ignore[assignment]
+    policy: GuidedQPolicy  # type: ignore[assignment]
+    policy_aliases: ClassVar[dict[str, type[GuidedQPolicy]]] = {}  # type: ignore[assignment]
 
     def __init__(
         self,
-        policy: str | type[OracleQPolicy],
+        policy: str | type[GuidedQPolicy],
         env: GymEnv | str,
         learning_rate: float | Schedule = 1e-4,
         buffer_size: int = 1_000_000,
@@ -446,14 +447,14 @@ class OracleDQNBase(DQN):
             self.logger.record(f"train/{name}", mean)
 
     def learn(
-        self: SelfOracleDQNBase,
+        self: SelfGuidedDQNBase,
         total_timesteps: int,
         callback: MaybeCallback = None,
         log_interval: int = 4,
         tb_log_name: str | None = None,
         reset_num_timesteps: bool = True,
         progress_bar: bool = False,
-    ) -> SelfOracleDQNBase:
+    ) -> SelfGuidedDQNBase:
         """
         Train for ``total_timesteps`` env steps (SB3's ``learn``).
 
@@ -481,7 +482,7 @@ class OracleDQNBase(DQN):
 
     @classmethod
     def load(  # type: ignore[override]
-        cls: type[SelfOracleDQNBase],
+        cls: type[SelfGuidedDQNBase],
         path: str | pathlib.Path | io.BufferedIOBase,
         env: GymEnv | None = None,
         device: th.device | str = "auto",
@@ -489,7 +490,7 @@ class OracleDQNBase(DQN):
         print_system_info: bool = False,
         force_reset: bool = True,
         **kwargs: Any,
-    ) -> SelfOracleDQNBase:
+    ) -> SelfGuidedDQNBase:
         """
         Load a model saved by this class (SB3's ``load``).
 
@@ -538,3 +539,6 @@ class OracleDQNBase(DQN):
             force_reset=force_reset,
             **kwargs,
         )
+
+
+__getattr__ = renamed_attributes(__name__, {"OracleDQNBase": "GuidedDQNBase"}, globals())

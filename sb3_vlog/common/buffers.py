@@ -1,79 +1,31 @@
 """Replay storage for Dict (executor + oracle) observations, with next-state action masks.
 
-Every buffer here returns :class:`OracleReplayBufferSamples`: SB3's Dict replay sample plus
+Every buffer returns :class:`OracleReplayBufferSamples`: SB3's Dict replay sample plus
 ``next_action_masks``, the valid-action mask of the next state (``None`` when the env has no
 masks), which the masked double-DQN target needs.
 
 The algorithm hands the next state's mask to the buffer through the transition's ``info`` dict
-under :data:`NEXT_ACTION_MASK_KEY` (see ``OracleDQNBase._store_transition``).
+under :data:`NEXT_ACTION_MASK_KEY` (see ``GuidedDQNBase._store_transition``).
 """
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any, NamedTuple
+from typing import Any
 
 import numpy as np
 import torch as th
 from gymnasium import spaces
 from stable_baselines3.common.buffers import DictReplayBuffer
-from stable_baselines3.common.type_aliases import TensorDict
 from stable_baselines3.common.vec_env import VecNormalize
 
-if TYPE_CHECKING:
-    from sb3_vlog.common.compact_buffer import CompactDictReplayBuffer, compact_buffer_supported, is_binary_space
-
-NEXT_ACTION_MASK_KEY = "next_action_mask"
-
-
-class OracleReplayBufferSamples(NamedTuple):
-    """A minibatch of transitions with Dict observations and the next state's action mask."""
-
-    observations: TensorDict
-    actions: th.Tensor
-    next_observations: TensorDict
-    dones: th.Tensor
-    rewards: th.Tensor
-    next_action_masks: th.Tensor | None = None
-
-
-def next_action_masks_of(data: Any) -> th.Tensor | None:
-    """
-    The next-state action masks of a minibatch, or ``None`` when it carries none.
-
-    SB3's own buffers (``DictReplayBuffer``, ``HerReplayBuffer``) return samples without the
-    ``next_action_masks`` field; they train on the plain, unmasked target.
-
-    :param data: a minibatch (:class:`OracleReplayBufferSamples` or SB3's ``DictReplayBufferSamples``)
-    """
-    return getattr(data, "next_action_masks", None)
-
-
-def n_actions_of(action_space: spaces.Space) -> int:
-    """The number of discrete actions, with a clear error for other spaces."""
-    if not isinstance(action_space, spaces.Discrete):
-        raise ValueError(f"action masks need a Discrete action space, got {action_space}.")
-    return int(action_space.n)
-
-
-def next_masks_from_infos(infos: list[dict[str, Any]], n_envs: int, n_actions: int) -> np.ndarray:
-    """
-    Read the next-state masks that the algorithm put into ``infos``.
-
-    :raises ValueError: if a mask is missing or has the wrong size
-    """
-    masks = np.empty((n_envs, n_actions), dtype=bool)
-    for i, info in enumerate(infos):
-        mask = info.get(NEXT_ACTION_MASK_KEY)
-        if mask is None:
-            raise ValueError(
-                f"the buffer stores action masks but transition {i} has no info[{NEXT_ACTION_MASK_KEY!r}]; "
-                "add transitions through an sb3_vlog algorithm, or pass the mask of the next state there."
-            )
-        mask = np.asarray(mask, dtype=bool).reshape(-1)
-        if mask.shape[0] != n_actions:
-            raise ValueError(f"next action mask of transition {i} has {mask.shape[0]} entries, expected {n_actions}.")
-        masks[i] = mask
-    return masks
+from sb3_vlog.common.compact_buffer import CompactDictReplayBuffer, compact_buffer_supported, is_binary_space
+from sb3_vlog.common.replay_samples import (
+    NEXT_ACTION_MASK_KEY,
+    OracleReplayBufferSamples,
+    n_actions_of,
+    next_action_masks_of,
+    next_masks_from_infos,
+)
 
 
 class MaskedDictReplayBuffer(DictReplayBuffer):
@@ -158,18 +110,6 @@ class MaskedDictReplayBuffer(DictReplayBuffer):
             rewards=self.to_torch(self._normalize_reward(self.rewards[batch_inds, env_indices].reshape(-1, 1), env)),
             next_action_masks=masks,
         )
-
-
-_COMPACT_NAMES = ("CompactDictReplayBuffer", "compact_buffer_supported", "is_binary_space")
-
-
-def __getattr__(name: str) -> Any:
-    """Re-export the compact buffer (it lives in its own module, which imports this one)."""
-    if name in _COMPACT_NAMES:
-        from sb3_vlog.common import compact_buffer
-
-        return getattr(compact_buffer, name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 __all__ = [

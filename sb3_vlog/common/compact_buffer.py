@@ -32,7 +32,7 @@ from stable_baselines3.common.buffers import BaseBuffer, DictReplayBuffer
 from stable_baselines3.common.preprocessing import get_obs_shape
 from stable_baselines3.common.vec_env import VecNormalize
 
-from sb3_vlog.common.buffers import OracleReplayBufferSamples, n_actions_of, next_masks_from_infos
+from sb3_vlog.common.replay_samples import OracleReplayBufferSamples, n_actions_of, next_masks_from_infos
 
 try:
     import psutil

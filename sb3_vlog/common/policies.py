@@ -1,6 +1,6 @@
 """The policy base shared by every sb3_vlog algorithm.
 
-A policy owns the executor/oracle split: :meth:`OracleQPolicy.predict` takes a Dict observation
+A policy owns the executor/oracle split: :meth:`GuidedQPolicy.predict` takes a Dict observation
 (single or vectorized) with or without the oracle keys, keeps only the keys the policy acts on
 (``acting_keys``), applies the action mask and returns the greedy action. Subclasses build the
 online and target Q networks (``q_net`` / ``q_net_target``, as SB3's ``DQNPolicy``).
@@ -21,6 +21,7 @@ from stable_baselines3.common.torch_layers import BaseFeaturesExtractor, Combine
 from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
 from torch import nn
 
+from sb3_vlog.common.deprecation import renamed_attributes
 from sb3_vlog.common.latent import DeterministicLatentHead
 from sb3_vlog.common.masking import apply_action_mask, check_action_masks
 from sb3_vlog.common.oracle import DEFAULT_ORACLE_KEYS, ObservationSplit
@@ -95,7 +96,7 @@ def fused_adam_supported(device: th.device | str) -> bool:
     return _FUSED_ADAM[kind]
 
 
-class OracleQNetwork(BaseModel):
+class GuidedQNetwork(BaseModel):
     """
     One set of weights (online or target) of an oracle-guided Q network.
 
@@ -186,7 +187,7 @@ class OracleQNetwork(BaseModel):
         return self.extract_features({k: obs[k] for k in keys}, encoder)  # type: ignore[arg-type]
 
 
-class OracleQPolicy(BasePolicy):
+class GuidedQPolicy(BasePolicy):
     """
     Base policy of sb3_vlog's value-based algorithms.
 
@@ -207,8 +208,8 @@ class OracleQPolicy(BasePolicy):
         fused implementation (``fused=True``) unless they set ``fused`` or ``foreach``
     """
 
-    q_net: OracleQNetwork
-    q_net_target: OracleQNetwork
+    q_net: GuidedQNetwork
+    q_net_target: GuidedQNetwork
 
     def __init__(
         self,
@@ -257,7 +258,7 @@ class OracleQPolicy(BasePolicy):
         return self.split.executor_keys
 
     @abstractmethod
-    def make_q_net(self) -> OracleQNetwork:
+    def make_q_net(self) -> GuidedQNetwork:
         """A fresh set of weights."""
 
     def make_encoder(
@@ -417,7 +418,7 @@ class OracleQPolicy(BasePolicy):
         return data
 
 
-class DeterministicQNetwork(OracleQNetwork):
+class DeterministicQNetwork(GuidedQNetwork):
     """
     The comparison methods' network: encoder on ``input_keys`` -> Linear(hidden)+ReLU (a
     deterministic latent of size hidden) -> the dueling decoder.
@@ -483,10 +484,10 @@ class DeterministicQNetwork(OracleQNetwork):
         return self.q_values(obs)
 
 
-class DeterministicQPolicy(OracleQPolicy):
+class DeterministicQPolicy(GuidedQPolicy):
     """
     Policy of the comparison methods (Baseline, Oracle, Suphx-style, OPD-style): one deterministic
-    network on :attr:`input_keys`. Arguments as :class:`OracleQPolicy`.
+    network on :attr:`input_keys`. Arguments as :class:`GuidedQPolicy`.
     """
 
     q_net: DeterministicQNetwork
@@ -515,3 +516,6 @@ class DeterministicQPolicy(OracleQPolicy):
             normalize_images=self.normalize_images,
         )
         return net.to(self.device)
+
+
+__getattr__ = renamed_attributes(__name__, {"OracleQPolicy": "GuidedQPolicy", "OracleQNetwork": "GuidedQNetwork"}, globals())

@@ -5,7 +5,7 @@
 - ``sb3_vlog/Maze-v0``: the 10x10 maze (:class:`~sb3_vlog.envs.maze.MazeEnv`);
 - ``sb3_vlog/NoisyMinAtar-{Breakout,Seaquest,SpaceInvaders,Freeway,Asterix}-v0``: MinAtar with
   broken pixels (:class:`~sb3_vlog.envs.minatar.NoisyMinAtarEnv`, needs ``minatar``);
-- ``sb3_vlog/Mahjong-v0``: one seat of Riichi Mahjong (:class:`~sb3_vlog.envs.mahjong.MahjongEnv`,
+- ``sb3_vlog/Mahjong-v0``: one seat of Riichi Mahjong (:class:`~sb3_vlog.envs.mahjong.SingleSeatMahjongEnv`,
   needs ``pymahjong``);
 - ``sb3_vlog/OracleHintBandit-v0`` and ``sb3_vlog/MaskedHint-v0``: small toy tasks for tests and
   examples (:mod:`sb3_vlog.envs.toy`);
@@ -24,8 +24,9 @@ from typing import Any
 
 from gymnasium.envs.registration import register, registry
 
+from sb3_vlog.common.deprecation import renamed_attributes
 from sb3_vlog.envs._optional import ENVS_EXTRA_HINT
-from sb3_vlog.envs.mahjong import MahjongEnv
+from sb3_vlog.envs.mahjong import SingleSeatMahjongEnv
 from sb3_vlog.envs.maze import MazeEnv
 from sb3_vlog.envs.minatar import NoisyMinAtarEnv
 from sb3_vlog.envs.point_mass import NoisyPointMassEnv
@@ -53,7 +54,7 @@ def register_envs() -> None:
     _register(MAZE_ID, "sb3_vlog.envs.maze:MazeEnv")
     for game, env_id in MINATAR_IDS.items():
         _register(env_id, "sb3_vlog.envs.minatar:NoisyMinAtarEnv", {"game": game})
-    _register(MAHJONG_ID, "sb3_vlog.envs.mahjong:MahjongEnv")
+    _register(MAHJONG_ID, "sb3_vlog.envs.mahjong:SingleSeatMahjongEnv")
     _register(HINT_BANDIT_ID, "sb3_vlog.envs.toy:OracleHintBandit")
     _register(MASKED_HINT_ID, "sb3_vlog.envs.toy:MaskedHintEnv")
     _register(NOISY_POINT_MASS_ID, "sb3_vlog.envs.point_mass:NoisyPointMassEnv")
@@ -61,6 +62,7 @@ def register_envs() -> None:
 
 register_envs()
 
+__getattr__ = renamed_attributes(__name__, {"MahjongEnv": "SingleSeatMahjongEnv"}, globals())
 
 __all__ = [
     "ENVS_EXTRA_HINT",
@@ -71,9 +73,9 @@ __all__ = [
     "MAZE_ID",
     "MINATAR_IDS",
     "NOISY_POINT_MASS_ID",
-    "MahjongEnv",
     "MazeEnv",
     "NoisyMinAtarEnv",
     "NoisyPointMassEnv",
+    "SingleSeatMahjongEnv",
     "register_envs",
 ]

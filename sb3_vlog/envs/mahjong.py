@@ -2,7 +2,7 @@
 
 The agent plays seat 0 of pymahjong's four-seat ``MahjongEnv`` (the table that pymahjong's own
 ``SingleAgentMahjongEnv`` drives, here with a working seed:
-:class:`sb3_vlog.mahjong.env.SeededMahjongEnv`); the three other seats are played by opponents
+:class:`sb3_vlog.envs.mahjong_table.SeededMahjongEnv`); the three other seats are played by opponents
 given here (random by default, or any callable / trained model). Compared with
 ``SingleAgentMahjongEnv`` this env
 
@@ -23,6 +23,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from sb3_vlog.common.deprecation import renamed_attributes
 from sb3_vlog.envs._optional import import_optional
 
 N_TILE_TYPES = 34
@@ -151,9 +152,9 @@ def _opponent_policy(opponent: Any, seat: int) -> Callable[[dict[str, np.ndarray
 
 
 def _seeded_table() -> Any:
-    """A new seeded four-seat table (:class:`sb3_vlog.mahjong.env.SeededMahjongEnv`), or a clear ImportError."""
-    import_optional("pymahjong", "MahjongEnv (sb3_vlog/Mahjong-v0)")
-    from sb3_vlog.mahjong.env import SeededMahjongEnv
+    """A new seeded four-seat table (:class:`sb3_vlog.envs.mahjong_table.SeededMahjongEnv`), or a clear ImportError."""
+    import_optional("pymahjong", "SingleSeatMahjongEnv (sb3_vlog/Mahjong-v0)")
+    from sb3_vlog.envs.mahjong_table import SeededMahjongEnv
 
     return SeededMahjongEnv()
 
@@ -169,7 +170,7 @@ def _full_observation(table: Any, seat: int) -> np.ndarray:
     return out.astype(bool)
 
 
-class MahjongEnv(gym.Env):
+class SingleSeatMahjongEnv(gym.Env):
     """
     One seat of four-player Riichi Mahjong; one hand per episode.
 
@@ -315,7 +316,9 @@ class MahjongEnv(gym.Env):
         options = dict(options or {})
         unknown = set(options) - {"oya", "game_wind"}
         if unknown:
-            raise ValueError(f"unknown reset options {sorted(unknown)}; MahjongEnv.reset accepts 'oya' and 'game_wind'.")
+            raise ValueError(
+                f"unknown reset options {sorted(unknown)}; SingleSeatMahjongEnv.reset accepts 'oya' and 'game_wind'."
+            )
         oya = self._check_oya(options.get("oya", self.oya))
         wind = self._check_wind(options.get("game_wind", self.game_wind))
         skipped = 0
@@ -333,7 +336,7 @@ class MahjongEnv(gym.Env):
 
     def step(self, action: Any) -> tuple[dict[str, np.ndarray], float, bool, bool, dict[str, Any]]:
         if not self._started or self._table.is_over():
-            raise ValueError("MahjongEnv.step() called with no hand in progress; call reset() first.")
+            raise ValueError("SingleSeatMahjongEnv.step() called with no hand in progress; call reset() first.")
         act = _as_action(action, "the agent")
         if not 0 <= act < N_ACTIONS or not self._mask[act]:
             raise ValueError(
@@ -357,8 +360,14 @@ class MahjongEnv(gym.Env):
     def render(self) -> str | None:  # type: ignore[override]
         """The four seats (hand, river, status) as text."""
         if self.render_mode is None:
-            gym.logger.warn('MahjongEnv.render() needs render_mode="ansi" (gymnasium.make(..., render_mode="ansi")).')
+            gym.logger.warn(
+                'SingleSeatMahjongEnv.render() needs render_mode="ansi" (gymnasium.make(..., render_mode="ansi")).'
+            )
             return None
         players = self._table.t.players
         names = ["seat 0 (agent)", "seat 1", "seat 2", "seat 3"]
         return "\n".join(f"[{name}]\n{players[i].to_string()}" for i, name in enumerate(names))
+
+
+# The old name said "MahjongEnv", which is also pymahjong's four-seat table.
+__getattr__ = renamed_attributes(__name__, {"MahjongEnv": "SingleSeatMahjongEnv"}, globals())

@@ -3,11 +3,12 @@
 Needs ``pymahjong`` (``pip install 'sb3-vlog[envs]'``). See ``docs/mahjong.md``.
 """
 
-from sb3_vlog.mahjong.arena import RandomPlayer, load_player, run_arena
+from sb3_vlog.common.deprecation import renamed_attributes
+from sb3_vlog.envs.mahjong_table import SeededMahjongEnv
+from sb3_vlog.mahjong.arena import RandomPlayer, make_player, run_arena
 from sb3_vlog.mahjong.augment import TileAugmenter
 from sb3_vlog.mahjong.builder import build_dataset
 from sb3_vlog.mahjong.dataset import MahjongDataset, OfflineReplayBufferSamples
-from sb3_vlog.mahjong.env import SeededMahjongEnv
 from sb3_vlog.mahjong.selfplay import generate_selfplay_dataset
 from sb3_vlog.mahjong.tenhou import LogSkipped, SkipReason, replay_log
 
@@ -21,7 +22,9 @@ __all__ = [
     "TileAugmenter",
     "build_dataset",
     "generate_selfplay_dataset",
-    "load_player",
+    "make_player",
     "replay_log",
     "run_arena",
 ]
+
+__getattr__ = renamed_attributes(__name__, {"load_player": "make_player"}, globals())

@@ -4,7 +4,7 @@ A *player* is either a callable ``player(obs, mask) -> action`` (``obs`` a dict 
 ``"observation"`` (93, 34) and ``"oracle"`` (18, 34) booleans, ``mask`` the (54,) legal actions)
 or an object with SB3's ``predict(obs, action_masks=mask, deterministic=True)`` (trained sb3_vlog
 models). Players given by name are ``"random"`` (uniform over legal actions) or the path of a
-saved model, loaded by a ``load_player(path)`` function (``--loader MODULE:FUNCTION`` on the
+saved model, loaded by a ``load(path)`` function (``--loader MODULE:FUNCTION`` on the
 command line, :data:`DEFAULT_LOADER` otherwise).
 
 A match is ``hands_per_match`` hands (8, as in the paper); each hand starts from 25000 points,
@@ -39,13 +39,14 @@ import MahjongPyWrapper as mp
 import numpy as np
 from tqdm import tqdm
 
+from sb3_vlog.common.deprecation import renamed_attributes
+from sb3_vlog.envs.mahjong_table import SeededMahjongEnv, hand_config, hand_seed
 from sb3_vlog.mahjong.dataset import EXECUTOR_KEY, ORACLE_KEY
-from sb3_vlog.mahjong.env import SeededMahjongEnv, hand_config, hand_seed
 
 Policy = Callable[[dict[str, np.ndarray], np.ndarray], int]
 PlayerLoader = Callable[[str], Any]
 
-DEFAULT_LOADER: str | None = "sb3_vlog.offline.models:load_player"
+DEFAULT_LOADER: str | None = "sb3_vlog.offline.models:load_arena_player"
 """``"module:function"`` used to load a saved model when no loader is given: sb3_vlog's, which loads
 any saved sb3_vlog model (online or offline) on the CPU and plays it greedily over the legal actions."""
 
@@ -108,7 +109,7 @@ def resolve_loader(loader: str | PlayerLoader | None) -> PlayerLoader | None:
     return func
 
 
-def load_player(spec: Any, loader: str | PlayerLoader | None = None) -> Any:
+def make_player(spec: Any, loader: str | PlayerLoader | None = None) -> Any:
     """
     A player from its description.
 
@@ -256,7 +257,7 @@ def _init_worker(specs: Sequence[Any], loader: str | PlayerLoader | None, thread
         import torch
 
         torch.set_num_threads(threads)
-    players = [load_player(s, loader) for s in specs]
+    players = [make_player(s, loader) for s in specs]
     _WORKER["players"] = players
     _WORKER["policies"] = [as_policy(p) for p in players]
     _WORKER["env"] = SeededMahjongEnv()
@@ -439,7 +440,7 @@ def run_arena(
         from sb3_vlog.mahjong.builder import pool_context
 
         for spec in players:  # a loader error in a pool's initializer would only restart the workers
-            load_player(spec, loader)
+            make_player(spec, loader)
 
         with pool_context().Pool(n_workers, initializer=_init_worker, initargs=(list(players), loader, torch_threads)) as pool:
             for r in pool.imap(_run_match, tasks, chunksize=max(1, min(8, n_matches // (4 * n_workers)))):
@@ -447,3 +448,6 @@ def run_arena(
                 bar.update(1)
     bar.close()
     return result
+
+
+__getattr__ = renamed_attributes(__name__, {"load_player": "make_player"}, globals())

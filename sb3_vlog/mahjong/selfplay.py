@@ -2,7 +2,7 @@
 
 It needs no external files, so the whole offline pipeline (writer, loader, augmentation,
 training) can be tested anywhere. Each game is a series of hands on
-:class:`~sb3_vlog.mahjong.env.SeededMahjongEnv`, every hand starting from 25000 points.
+:class:`~sb3_vlog.envs.mahjong_table.SeededMahjongEnv`, every hand starting from 25000 points.
 """
 
 from __future__ import annotations
@@ -14,8 +14,8 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
+from sb3_vlog.envs.mahjong_table import SeededMahjongEnv, hand_config, hand_seed
 from sb3_vlog.mahjong.dataset import DatasetWriter, check_validation_fraction
-from sb3_vlog.mahjong.env import SeededMahjongEnv, hand_config, hand_seed
 from sb3_vlog.mahjong.records import GameRecorder, GameRecords
 
 

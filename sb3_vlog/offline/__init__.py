@@ -5,11 +5,12 @@ spaces; each method's ``value_terms`` gives Q, the TD target and its regularizer
 objectives add the CQL term or replace the TD loss by a cross-entropy. See ``docs/mahjong.md``.
 """
 
+from sb3_vlog.common.deprecation import renamed_attributes
 from sb3_vlog.offline.accuracy import AccuracyReport, evaluate_accuracy, format_accuracy
 from sb3_vlog.offline.models import (
     OFFLINE_HYPERPARAMS,
+    load_arena_player,
     load_model,
-    load_player,
     make_offline_model,
     offline_hyperparams,
 )
@@ -28,11 +29,13 @@ __all__ = [
     "cql_term",
     "evaluate_accuracy",
     "format_accuracy",
+    "load_arena_player",
     "load_model",
-    "load_player",
     "make_objective",
     "make_offline_model",
     "offline_hyperparams",
     "run_offline",
     "train_offline",
 ]
+
+__getattr__ = renamed_attributes(__name__, {"load_player": "load_arena_player"}, globals())

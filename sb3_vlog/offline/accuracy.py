@@ -8,7 +8,7 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
-from sb3_vlog.common.base import OracleDQNBase
+from sb3_vlog.common.base import GuidedDQNBase
 from sb3_vlog.mahjong.actions import DECISION_TYPE_NAMES
 from sb3_vlog.mahjong.dataset import MahjongDataset
 
@@ -57,14 +57,14 @@ class AccuracyReport:
         return out
 
 
-def acting_observation(model: OracleDQNBase, observations: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+def acting_observation(model: GuidedDQNBase, observations: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
     """The keys the model acts on (executor keys; the Oracle method also gets the oracle keys)."""
     keys = getattr(model.policy, "acting_keys", None)
     return dict(observations) if keys is None else {k: observations[k] for k in keys}
 
 
 def evaluate_accuracy(
-    model: OracleDQNBase,
+    model: GuidedDQNBase,
     dataset: MahjongDataset,
     split: str = "validation",
     batch_size: int = 4096,

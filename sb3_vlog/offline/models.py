@@ -18,7 +18,8 @@ from typing import Any
 from gymnasium import spaces
 from stable_baselines3.common.base_class import BaseAlgorithm
 
-from sb3_vlog.common.base import OracleDQNBase
+from sb3_vlog.common.base import GuidedDQNBase
+from sb3_vlog.common.deprecation import renamed_attributes
 from sb3_vlog.common.save_util import SAVED_CLASS_KEY, policy_module_of, read_saved_data
 from sb3_vlog.common.settings import merge
 from sb3_vlog.common.trust import check_trusted
@@ -66,7 +67,7 @@ def make_offline_model(
     seed: int | None = None,
     device: str = "auto",
     verbose: int = 0,
-) -> OracleDQNBase:
+) -> GuidedDQNBase:
     """
     A fresh model of method ``algo`` for the given spaces, without an env.
 
@@ -89,11 +90,11 @@ def make_offline_model(
         )
     if not spec.needs_teacher and teacher is not None:
         raise ValueError(f"a teacher is only used by the opd method, not {algo!r}.")
-    if not issubclass(spec.algo_class, OracleDQNBase):
+    if not issubclass(spec.algo_class, GuidedDQNBase):
         raise ValueError(
-            f"offline training needs an sb3_vlog value method (OracleDQNBase), {algo!r} is {spec.algo_class.__name__}."
+            f"offline training needs an sb3_vlog value method (GuidedDQNBase), {algo!r} is {spec.algo_class.__name__}."
         )
-    algo_class: type[OracleDQNBase] = spec.algo_class
+    algo_class: type[GuidedDQNBase] = spec.algo_class
     try:
         env = None  # SB3's load also builds models without an env
         model = algo_class(
@@ -140,7 +141,7 @@ def _import_class(path_spec: str, trusted_modules: Iterable[str], source: str) -
     return obj if isinstance(obj, type) else None
 
 
-def model_class_of(path: str | os.PathLike[str], trusted_modules: Iterable[str] = ()) -> type[OracleDQNBase]:
+def model_class_of(path: str | os.PathLike[str], trusted_modules: Iterable[str] = ()) -> type[GuidedDQNBase]:
     """
     The algorithm class of a saved sb3_vlog model: the class it saved itself with, else (files of
     older versions) its offline config or its policy class. Modules named in the file are imported
@@ -157,7 +158,7 @@ def model_class_of(path: str | os.PathLike[str], trusted_modules: Iterable[str] 
         named = str(config["algo_class"])
     if isinstance(named, str):
         cls = _import_class(named, trusted_modules, f"the model file {path}")
-        if not (isinstance(cls, type) and issubclass(cls, OracleDQNBase)):
+        if not (isinstance(cls, type) and issubclass(cls, GuidedDQNBase)):
             raise ValueError(f"{path} was saved by {named!r}, which is not an sb3_vlog algorithm here.")
         return cls
     from sb3_vlog.registry import METHODS, method_names
@@ -188,7 +189,7 @@ def model_class_of(path: str | os.PathLike[str], trusted_modules: Iterable[str] 
 
 def load_model(
     path: str | os.PathLike[str], device: str = "auto", trusted_modules: Iterable[str] = (), **kwargs: Any
-) -> OracleDQNBase:
+) -> GuidedDQNBase:
     """
     Load a saved sb3_vlog model without knowing its class.
 
@@ -208,7 +209,7 @@ def load_model(
     return model_class_of(path, trusted_modules).load(Path(path), device=device, **kwargs)
 
 
-def load_player(path: str | os.PathLike[str], trusted_modules: Iterable[str] = ()) -> OracleDQNBase:
+def load_arena_player(path: str | os.PathLike[str], trusted_modules: Iterable[str] = ()) -> GuidedDQNBase:
     """
     The arena's model loader (``sb3_vlog.mahjong.arena.DEFAULT_LOADER``): a saved model on the
     CPU, played with ``model.predict(obs, action_masks=mask, deterministic=True)``.
@@ -217,3 +218,6 @@ def load_player(path: str | os.PathLike[str], trusted_modules: Iterable[str] = (
     :param trusted_modules: modules outside sb3_vlog the file may name
     """
     return load_model(path, device="cpu", trusted_modules=trusted_modules)
+
+
+__getattr__ = renamed_attributes(__name__, {"load_player": "load_arena_player"}, globals())

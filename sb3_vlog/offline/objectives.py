@@ -1,4 +1,4 @@
-"""Offline objectives on top of a method's :meth:`~sb3_vlog.common.base.OracleDQNBase.value_terms`.
+"""Offline objectives on top of a method's :meth:`~sb3_vlog.common.base.GuidedDQNBase.value_terms`.
 
 Each method gives, for a minibatch, its Q-values (with gradient), its TD target and its
 regularizer (VLOG: ``beta * KL``; OPD: ``mu * distillation``; others 0). An objective turns these
@@ -18,7 +18,7 @@ from typing import Any, Literal, NamedTuple
 import torch as th
 import torch.nn.functional as F
 
-from sb3_vlog.common.base import OracleDQNBase, ValueTerms
+from sb3_vlog.common.base import GuidedDQNBase, ValueTerms
 from sb3_vlog.common.buffers import OracleReplayBufferSamples
 from sb3_vlog.common.masking import apply_action_mask
 
@@ -73,19 +73,19 @@ class OfflineObjective:
 
     name: str = ""
 
-    def check_model(self, model: OracleDQNBase) -> None:
+    def check_model(self, model: GuidedDQNBase) -> None:
         """
         Raise a ``ValueError`` when the objective does not apply to ``model``: the objectives add
         their terms to one Q-value per action, so a method with its own (distributional) value
         loss, such as VLOGQRDQN's quantiles, is refused.
         """
-        if type(model).value_loss is not OracleDQNBase.value_loss:
+        if type(model).value_loss is not GuidedDQNBase.value_loss:
             raise ValueError(
                 f"the offline {self.name} objective needs one Q-value per action; {type(model).__name__} regresses a "
                 "value distribution (its own value_loss). Train vlog, vlog-no-oracle, baseline, oracle, suphx or opd offline."
             )
 
-    def __call__(self, model: OracleDQNBase, data: OracleReplayBufferSamples) -> ObjectiveOutput:
+    def __call__(self, model: GuidedDQNBase, data: OracleReplayBufferSamples) -> ObjectiveOutput:
         raise NotImplementedError
 
     def params(self) -> dict[str, Any]:
@@ -117,7 +117,7 @@ class CQLObjective(OfflineObjective):
         self.alpha = float(alpha)
         self.logsumexp_over = logsumexp_over
 
-    def __call__(self, model: OracleDQNBase, data: OracleReplayBufferSamples) -> ObjectiveOutput:
+    def __call__(self, model: GuidedDQNBase, data: OracleReplayBufferSamples) -> ObjectiveOutput:
         terms = model.value_terms(data, with_target=True)
         assert terms.target is not None
         q_loss = model.value_loss(terms, data)  # the method's own regression: mean_batch 0.5 * (Q[a] - y)^2
@@ -153,7 +153,7 @@ class BCObjective(OfflineObjective):
             raise ValueError(f"bc_logits_over must be one of {ACTION_SETS}, got {logits_over!r}.")
         self.logits_over = logits_over
 
-    def check_model(self, model: OracleDQNBase) -> None:
+    def check_model(self, model: GuidedDQNBase) -> None:
         from sb3_vlog.opd import OPDDQN
 
         super().check_model(model)
@@ -163,7 +163,7 @@ class BCObjective(OfflineObjective):
                 "the Baseline (paper Sec. 5.3). Train opd with --objective cql, or baseline with --objective bc."
             )
 
-    def __call__(self, model: OracleDQNBase, data: OracleReplayBufferSamples) -> ObjectiveOutput:
+    def __call__(self, model: GuidedDQNBase, data: OracleReplayBufferSamples) -> ObjectiveOutput:
         n_actions = int(model.action_space.n)  # type: ignore[attr-defined]
         terms = model.value_terms(data, with_target=False, regularizer_scale=1.0 / n_actions)
         masks = _legal_masks(data, "the BC softmax") if self.logits_over == "legal" else None

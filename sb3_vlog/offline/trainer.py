@@ -32,7 +32,7 @@ from stable_baselines3.common.logger import HumanOutputFormat, Logger, configure
 from stable_baselines3.common.utils import polyak_update
 from tqdm import tqdm
 
-from sb3_vlog.common.base import OracleDQNBase
+from sb3_vlog.common.base import GuidedDQNBase
 from sb3_vlog.common.buffers import OracleReplayBufferSamples
 from sb3_vlog.common.guards import check_finite_logs
 from sb3_vlog.mahjong.dataset import MahjongDataset
@@ -84,7 +84,7 @@ class OfflineTrainer:
 
     def __init__(
         self,
-        model: OracleDQNBase,
+        model: GuidedDQNBase,
         dataset: MahjongDataset,
         objective: str | OfflineObjective = "cql",
         augment: bool = True,
@@ -97,8 +97,8 @@ class OfflineTrainer:
         progress_bar: bool = True,
         verbose: int = 0,
     ) -> None:
-        if not isinstance(model, OracleDQNBase):
-            raise ValueError(f"offline training needs an sb3_vlog value method (OracleDQNBase), got {type(model).__name__}.")
+        if not isinstance(model, GuidedDQNBase):
+            raise ValueError(f"offline training needs an sb3_vlog value method (GuidedDQNBase), got {type(model).__name__}.")
         if model.observation_space != dataset.observation_space or model.action_space != dataset.action_space:
             raise ValueError(
                 f"the model's spaces ({model.observation_space}, {model.action_space}) differ from the dataset's "
@@ -251,7 +251,7 @@ class OfflineTrainer:
 
 
 def train_offline(
-    model: OracleDQNBase,
+    model: GuidedDQNBase,
     dataset: MahjongDataset,
     n_steps: int,
     objective: str | OfflineObjective = "cql",

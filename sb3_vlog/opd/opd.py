@@ -37,7 +37,7 @@ class OPDDQN(BaselineDQN):
     :param teacher: the frozen teacher: an ``OracleDQN`` or the path of a saved one
     :param mu: weight of the distillation term (10 for Maze and MinAtar, 0.01 for Mahjong)
     :param kwargs: the DQN hyperparameters with the paper's defaults, see
-        :class:`~sb3_vlog.common.base.OracleDQNBase`
+        :class:`~sb3_vlog.common.base.GuidedDQNBase`
     """
 
     def __init__(

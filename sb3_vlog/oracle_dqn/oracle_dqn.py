@@ -19,7 +19,7 @@ class OracleDQN(BaselineDQN):
     :param policy: ``"MultiInputPolicy"`` or a policy class
     :param env: the environment (Dict observations: executor keys + ``oracle_keys``)
     :param kwargs: the DQN hyperparameters with the paper's defaults, see
-        :class:`~sb3_vlog.common.base.OracleDQNBase`
+        :class:`~sb3_vlog.common.base.GuidedDQNBase`
     """
 
     policy_aliases: ClassVar[dict[str, type[DeterministicQPolicy]]] = {"MultiInputPolicy": OraclePolicy}  # type: ignore[assignment]

@@ -65,7 +65,7 @@ class VLOGQRDQN(VLOGDQN):
     :param beta_init: initial KL coefficient beta (1e-5)
     :param target_kl: the KL target of the adaptive beta (50); ``None`` keeps beta fixed
     :param kwargs: the DQN hyperparameters with the paper's defaults, see
-        :class:`~sb3_vlog.common.base.OracleDQNBase`
+        :class:`~sb3_vlog.common.base.GuidedDQNBase`
     """
 
     policy_aliases: ClassVar[dict[str, type[VLOGQRPolicy]]] = {"MultiInputPolicy": MultiInputPolicy}  # type: ignore[assignment]

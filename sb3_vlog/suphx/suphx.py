@@ -46,7 +46,7 @@ class SuphxDQN(BaselineDQN):
     :param rollout_oracle: let training rollouts act on the faded oracle (default ``False``: zeros,
         the paper's behaviour)
     :param kwargs: the DQN hyperparameters with the paper's defaults, see
-        :class:`~sb3_vlog.common.base.OracleDQNBase`
+        :class:`~sb3_vlog.common.base.GuidedDQNBase`
     """
 
     policy_aliases: ClassVar[dict[str, type[DeterministicQPolicy]]] = {"MultiInputPolicy": SuphxPolicy}  # type: ignore[assignment]

@@ -12,14 +12,14 @@ from torch import nn
 
 from sb3_vlog.common.latent import DiagGaussian, GaussianLatentHead
 from sb3_vlog.common.oracle import DEFAULT_ORACLE_KEYS
-from sb3_vlog.common.policies import OracleQNetwork, OracleQPolicy, warn_input_scale
+from sb3_vlog.common.policies import GuidedQNetwork, GuidedQPolicy, warn_input_scale
 from sb3_vlog.common.torch_layers import DuelingDecoder
 
 PosteriorInput = Literal["oracle", "executor"]
 DeterministicLatent = Literal["mean", "sample"]
 
 
-class VLOGQNetwork(OracleQNetwork):
+class VLOGQNetwork(GuidedQNetwork):
     """
     One set of VLOG weights (paper Fig. 1, App. C).
 
@@ -84,7 +84,7 @@ class VLOGQNetwork(OracleQNetwork):
         return self.decoder(z)
 
 
-class VLOGPolicy(OracleQPolicy):
+class VLOGPolicy(GuidedQPolicy):
     """
     Policy of :class:`~sb3_vlog.VLOGDQN`.
 

@@ -7,13 +7,13 @@ from typing import Any, ClassVar
 import torch as th
 from stable_baselines3.common.type_aliases import GymEnv
 
-from sb3_vlog.common.base import OracleDQNBase, ValueTerms
+from sb3_vlog.common.base import GuidedDQNBase, ValueTerms
 from sb3_vlog.common.buffers import OracleReplayBufferSamples
 from sb3_vlog.common.vlog_core import VLOGMixin
 from sb3_vlog.vlog.policies import MultiInputPolicy, VLOGPolicy, VLOGQNetwork
 
 
-class VLOGDQN(VLOGMixin, OracleDQNBase):
+class VLOGDQN(VLOGMixin, GuidedDQNBase):
     """
     Variational Latent Oracle Guiding (VLOG) on double DQN.
 
@@ -31,7 +31,7 @@ class VLOGDQN(VLOGMixin, OracleDQNBase):
     :param target_kl: the KL target of the adaptive beta (50 in every task of the paper);
         ``None`` keeps beta fixed at ``beta_init`` (the paper's fixed-beta runs, Fig. 6)
     :param kwargs: the DQN hyperparameters with the paper's defaults, see
-        :class:`~sb3_vlog.common.base.OracleDQNBase` (learning_rate=1e-4, batch_size=128,
+        :class:`~sb3_vlog.common.base.GuidedDQNBase` (learning_rate=1e-4, batch_size=128,
         gamma=0.995, learning_starts=50_000, train_freq=4, target_update_interval=4_000,
         exploration eps 0.1, no gradient clipping, oracle_keys=("oracle",), ...)
     """

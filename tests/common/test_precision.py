@@ -11,7 +11,7 @@ from stable_baselines3.common.logger import configure
 
 from sb3_vlog import VLOGDQN, VLOGQRDQN, BaselineDQN
 from sb3_vlog.common import precision as precision_module
-from sb3_vlog.common.base import OracleDQNBase
+from sb3_vlog.common.base import GuidedDQNBase
 from sb3_vlog.common.precision import bf16_support, check_precision, resolve_precision
 from sb3_vlog.envs.toy import OracleHintBandit
 
@@ -31,7 +31,7 @@ COSINE_MIN = 0.95
 the smallest, VLOG's posterior hidden layer, is a sum of nearly cancelling paths, 17 % apart in norm)."""
 
 
-def make(cls: type[OracleDQNBase] = VLOGDQN, precision: str = "fp32", **kwargs) -> OracleDQNBase:
+def make(cls: type[GuidedDQNBase] = VLOGDQN, precision: str = "fp32", **kwargs) -> GuidedDQNBase:
     policy_kwargs = dict(hidden_size=64)
     if cls is VLOGQRDQN:
         policy_kwargs["n_quantiles"] = 8
@@ -48,7 +48,7 @@ def make(cls: type[OracleDQNBase] = VLOGDQN, precision: str = "fp32", **kwargs) 
     )
 
 
-def one_step(model: OracleDQNBase, batch, seed: int = 1) -> tuple[dict[str, float], dict[str, th.Tensor]]:
+def one_step(model: GuidedDQNBase, batch, seed: int = 1) -> tuple[dict[str, float], dict[str, th.Tensor]]:
     model.replay_buffer.sample = lambda *args, **kwargs: batch  # type: ignore[method-assign,union-attr]
     th.manual_seed(seed)  # the same posterior samples
     model.train(gradient_steps=1, batch_size=32)
@@ -58,7 +58,7 @@ def one_step(model: OracleDQNBase, batch, seed: int = 1) -> tuple[dict[str, floa
 
 @needs_bf16
 @pytest.mark.parametrize("cls", [VLOGDQN, BaselineDQN, VLOGQRDQN])
-def test_bf16_step_is_the_fp32_step_within_bf16_rounding(cls: type[OracleDQNBase]) -> None:
+def test_bf16_step_is_the_fp32_step_within_bf16_rounding(cls: type[GuidedDQNBase]) -> None:
     fp32, bf16 = make(cls, "fp32"), make(cls, "bf16")
     assert (fp32.run_precision, bf16.run_precision) == ("fp32", "bf16")
     bf16.policy.load_state_dict(fp32.policy.state_dict())

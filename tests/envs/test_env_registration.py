@@ -10,7 +10,7 @@ import pytest
 
 import sb3_vlog.envs
 from sb3_vlog.envs import ENV_IDS, MINATAR_IDS, NoisyMinAtarEnv
-from sb3_vlog.envs.mahjong import MahjongEnv
+from sb3_vlog.envs.mahjong import SingleSeatMahjongEnv
 
 HAS = {name: importlib.util.find_spec(name) is not None for name in ("minatar", "pymahjong")}
 
@@ -65,7 +65,7 @@ def test_missing_minatar_names_the_extra(monkeypatch):
 def test_missing_pymahjong_names_the_extra(monkeypatch):
     monkeypatch.setitem(sys.modules, "pymahjong", None)
     with pytest.raises(ImportError, match=r"pymahjong.*pip install 'sb3-vlog\[envs\]'"):
-        MahjongEnv()
+        SingleSeatMahjongEnv()
 
 
 def test_import_without_the_optional_packages():

@@ -55,10 +55,10 @@ def test_learn_noisy_minatar(game):
 
 def test_learn_mahjong_never_sends_an_illegal_action():
     pytest.importorskip("pymahjong")
-    env = gym.make("sb3_vlog/Mahjong-v0", reward_scale=1e-3)  # MahjongEnv.step raises on an illegal action
+    env = gym.make("sb3_vlog/Mahjong-v0", reward_scale=1e-3)  # SingleSeatMahjongEnv.step raises on an illegal action
     model = _learn(env, {"features_extractor_class": MahjongCNN})
     # the trained model can sit at the table as an opponent
-    table = sb3_vlog.envs.MahjongEnv(opponents=model)
+    table = sb3_vlog.envs.SingleSeatMahjongEnv(opponents=model)
     table.reset(seed=0)
     terminated = False
     while not terminated:

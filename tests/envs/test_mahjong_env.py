@@ -16,14 +16,14 @@ from sb3_vlog.envs.mahjong import (
     ACTION_MEANINGS,
     N_ACTIONS,
     LegalActionSpace,
-    MahjongEnv,
+    SingleSeatMahjongEnv,
     with_global_numpy_seed,
 )
 
 RIICHI, PASS_RIICHI, ANKAN, KAKAN = 48, 52, 45, 47
 
 
-def _play_hand(env: MahjongEnv, rng: np.random.Generator, seed=None, probe_illegal: bool = False):
+def _play_hand(env: SingleSeatMahjongEnv, rng: np.random.Generator, seed=None, probe_illegal: bool = False):
     """Play one hand with a random masked agent, checking masks at every decision; return (steps, reward, info)."""
     obs, info = env.reset(seed=seed)
     steps, terminated = 0, False
@@ -59,11 +59,11 @@ def test_spaces_and_action_table():
 
 
 def test_check_env():
-    check_env(MahjongEnv())
+    check_env(SingleSeatMahjongEnv())
 
 
 def test_random_masked_agent_plays_many_full_hands():
-    env = MahjongEnv(reward_scale=1e-3)
+    env = SingleSeatMahjongEnv(reward_scale=1e-3)
     rng = np.random.default_rng(0)
     lengths = []
     for hand in range(30):
@@ -77,7 +77,7 @@ def test_random_masked_agent_plays_many_full_hands():
 
 def test_reset_seed_reproduces_hand():
     def run(seed: int) -> list:
-        env = MahjongEnv()
+        env = SingleSeatMahjongEnv()
         rng = np.random.default_rng(123)
         obs, info = env.reset(seed=seed)
         record = [obs["observation"].copy(), obs["oracle"].copy(), info["oya"]]
@@ -101,7 +101,7 @@ def test_kans_are_seeded_and_leave_the_global_generator_alone():
     """pymahjong draws the tile of ankan / kakan from numpy's global generator; the env seeds it from its own."""
 
     def run(seed: int) -> tuple[list, int]:
-        env = MahjongEnv()
+        env = SingleSeatMahjongEnv()
         rng = np.random.default_rng(0)
         record, kans = [], 0
         env.reset(seed=seed)
@@ -142,7 +142,7 @@ def test_kan_steps_draw_the_global_generator_from_the_env_seed(monkeypatch):
     """Where pymahjong would draw the kan tile from np.random, the draw follows the env's seed."""
 
     def draws(seed: int) -> list:
-        env = MahjongEnv()
+        env = SingleSeatMahjongEnv()
         env.reset(seed=seed)
         out = []
         monkeypatch.setattr(env.table, "step", lambda seat, action: out.append((action, np.random.randint(1 << 30))))
@@ -177,7 +177,7 @@ def test_callable_and_model_opponents():
             return np.array(np.flatnonzero(action_masks)[-1]), None
 
     model = Model()
-    env = MahjongEnv(opponents=[first_legal, model, "random"])
+    env = SingleSeatMahjongEnv(opponents=[first_legal, model, "random"])
     rng = np.random.default_rng(2)
     for hand in range(3):
         _play_hand(env, rng, seed=hand)
@@ -188,13 +188,13 @@ def test_illegal_opponent_action_raises():
     def illegal(obs, mask):
         return int(np.flatnonzero(~mask)[0])
 
-    env = MahjongEnv(opponents=illegal, oya=1)  # seat 1 deals, so it decides before the agent
+    env = SingleSeatMahjongEnv(opponents=illegal, oya=1)  # seat 1 deals, so it decides before the agent
     with pytest.raises(ValueError, match="opponent at seat 1 chose action"):
         env.reset(seed=0)
 
 
 def test_illegal_agent_action_raises():
-    env = MahjongEnv()
+    env = SingleSeatMahjongEnv()
     env.reset(seed=0)
     with pytest.raises(ValueError, match="illegal"):
         env.step(int(np.flatnonzero(~env.action_masks())[0]))
@@ -216,21 +216,21 @@ def test_illegal_agent_action_raises():
 )
 def test_bad_options_raise(kwargs, match):
     with pytest.raises(ValueError, match=match):
-        MahjongEnv(**kwargs)
+        SingleSeatMahjongEnv(**kwargs)
 
 
 def test_reset_options():
-    env = MahjongEnv()
+    env = SingleSeatMahjongEnv()
     _, info = env.reset(seed=0, options={"oya": 2})
     assert info["oya"] == 2
     with pytest.raises(ValueError, match="unknown reset options"):
         env.reset(options={"dealer": 1})
     with pytest.raises(ValueError, match="no hand in progress"):
-        MahjongEnv().step(0)
+        SingleSeatMahjongEnv().step(0)
 
 
 def test_legal_action_space_samples_legal_actions_and_pickles():
-    env = MahjongEnv()
+    env = SingleSeatMahjongEnv()
     env.reset(seed=3)
     for _ in range(50):
         assert env.action_masks()[env.action_space.sample()]
@@ -240,7 +240,7 @@ def test_legal_action_space_samples_legal_actions_and_pickles():
 
 
 def test_render_ansi():
-    env = MahjongEnv(render_mode="ansi")
+    env = SingleSeatMahjongEnv(render_mode="ansi")
     env.reset(seed=0)
     text = env.render()
     assert "seat 0 (agent)" in text and "seat 3" in text

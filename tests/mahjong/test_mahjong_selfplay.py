@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from sb3_vlog.mahjong.env import SeededMahjongEnv, hand_config, hand_seed
+from sb3_vlog.envs.mahjong_table import SeededMahjongEnv, hand_config, hand_seed
 from sb3_vlog.mahjong.records import unpack_bits
 from sb3_vlog.mahjong.selfplay import generate_selfplay_dataset, play_random_game
 

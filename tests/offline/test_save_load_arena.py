@@ -11,7 +11,7 @@ from sb3_vlog import VLOGDQN, BaselineDQN, OracleDQN, SuphxDQN
 from sb3_vlog.mahjong import arena
 from sb3_vlog.mahjong.arena import run_arena
 from sb3_vlog.mahjong.dataset import MahjongDataset
-from sb3_vlog.offline import OfflineTrainer, load_model, load_player, make_offline_model
+from sb3_vlog.offline import OfflineTrainer, load_arena_player, load_model, make_offline_model
 from sb3_vlog.offline.models import model_class_of
 
 
@@ -55,14 +55,14 @@ def test_class_from_policy_without_offline_config(selfplay: MahjongDataset, smal
 
 
 def test_arena_plays_saved_models(selfplay: MahjongDataset, small: dict, tmp_path: Path) -> None:
-    assert arena.DEFAULT_LOADER == "sb3_vlog.offline.models:load_player"
+    assert arena.DEFAULT_LOADER == "sb3_vlog.offline.models:load_arena_player"
     paths = []
     for algo in ("vlog", "baseline"):
         model = _trained(algo, selfplay, small, "cql")
         model.offline_config = {"algo": algo, "algo_class": f"{type(model).__module__}:{type(model).__name__}"}
         model.save(tmp_path / f"{algo}.zip")
         paths.append(str(tmp_path / f"{algo}.zip"))
-    assert isinstance(load_player(paths[0]), VLOGDQN)
+    assert isinstance(load_arena_player(paths[0]), VLOGDQN)
     result = run_arena(paths, n_matches=2, hands_per_match=1, workers=1, seed=0, progress=False)  # the default loader
     assert result.protocol == "table1" and len(result.matches) == 2
     per = result.per_match()

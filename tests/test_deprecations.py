@@ -47,3 +47,18 @@ def test_old_module_of_the_seeded_table_warns_and_reexports() -> None:
     with pytest.warns(DeprecationWarning, match="sb3_vlog.envs.mahjong_table"):
         old = importlib.import_module("sb3_vlog.mahjong.env")
     assert old.SeededMahjongEnv is SeededMahjongEnv
+
+
+@pytest.mark.parametrize(
+    ("old_module", "name", "new_module"),
+    [
+        ("sb3_vlog.baseline.policies", "OraclePolicy", "sb3_vlog.oracle_dqn.policies"),
+        ("sb3_vlog.baseline.policies", "SuphxPolicy", "sb3_vlog.suphx.policies"),
+        ("sb3_vlog.baseline", "OraclePolicy", "sb3_vlog.oracle_dqn.policies"),
+        ("sb3_vlog.baseline", "SuphxPolicy", "sb3_vlog.suphx.policies"),
+    ],
+)
+def test_policies_moved_to_their_methods_warn(old_module: str, name: str, new_module: str) -> None:
+    new = getattr(importlib.import_module(new_module), name)
+    with pytest.warns(DeprecationWarning, match=rf"use {new_module}\.{name}"):
+        assert getattr(importlib.import_module(old_module), name) is new

@@ -5,8 +5,8 @@ from __future__ import annotations
 from typing import ClassVar
 
 from sb3_vlog.baseline.baseline import BaselineDQN
-from sb3_vlog.baseline.policies import OraclePolicy
 from sb3_vlog.common.policies import DeterministicQPolicy
+from sb3_vlog.oracle_dqn.policies import OraclePolicy
 
 
 class OracleDQN(BaselineDQN):
@@ -23,3 +23,8 @@ class OracleDQN(BaselineDQN):
     """
 
     policy_aliases: ClassVar[dict[str, type[DeterministicQPolicy]]] = {"MultiInputPolicy": OraclePolicy}  # type: ignore[assignment]
+
+    @classmethod
+    def _expected_policy_module(cls) -> str | None:
+        # Files saved before sb3_vlog stored the saving class name the policy's module of then.
+        return "sb3_vlog.baseline.policies"

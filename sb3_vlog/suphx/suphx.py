@@ -9,9 +9,9 @@ import torch as th
 from stable_baselines3.common.type_aliases import GymEnv
 
 from sb3_vlog.baseline.baseline import BaselineDQN
-from sb3_vlog.baseline.policies import SuphxPolicy
 from sb3_vlog.common.buffers import OracleReplayBufferSamples
 from sb3_vlog.common.policies import DeterministicQPolicy
+from sb3_vlog.suphx.policies import SuphxPolicy
 
 
 def oracle_keep_probability(progress: float, fade_fraction: float = 2.0 / 3.0) -> float:
@@ -50,6 +50,12 @@ class SuphxDQN(BaselineDQN):
     """
 
     policy_aliases: ClassVar[dict[str, type[DeterministicQPolicy]]] = {"MultiInputPolicy": SuphxPolicy}  # type: ignore[assignment]
+
+    @classmethod
+    def _expected_policy_module(cls) -> str | None:
+        # Files saved before sb3_vlog stored the saving class name the policy's module of then.
+        return "sb3_vlog.baseline.policies"
+
     policy: SuphxPolicy
 
     def __init__(

@@ -16,6 +16,7 @@ version = __version__
 extensions = [
     "myst_parser",
     "sphinx.ext.autodoc",
+    "sphinx.ext.intersphinx",
     "sphinx.ext.mathjax",
     "sphinx-mathjax-offline",  # MathJax 3 from the package, copied into the build: math renders without a network
     "sphinx.ext.viewcode",
@@ -36,5 +37,23 @@ autodoc_member_order = "bysource"
 autodoc_typehints = "none"
 autodoc_default_options = {"show-inheritance": True}
 autodoc_inherit_docstrings = False
+
+# Links to other projects' docs, from small inventories kept in docs/_intersphinx/ and written by
+# docs/scripts/intersphinx_inventories.py (its table holds each project's docs URL and the names
+# these docs reference): local files only, so the build never fetches anything and needs no network.
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "scripts"))
+from intersphinx_inventories import PROJECTS  # noqa: E402
+
+intersphinx_mapping = {p.key: (p.url, f"_intersphinx/{p.key}.inv") for p in PROJECTS}
+
+# Every cross-reference must resolve (make docs passes -n; this also holds for a plain sphinx-build).
 nitpicky = False
+nitpick_ignore = [
+    # pymahjong publishes no API documentation to link to
+    ("py:class", "pymahjong.env_pymahjong.MahjongEnv"),
+    # private Optuna class (the base of our journal-storage heartbeat), absent from Optuna's docs
+    ("py:class", "optuna.storages._heartbeat.BaseHeartbeat"),
+    # SB3 documents no replay-buffer classes
+    ("py:class", "stable_baselines3.common.buffers.DictReplayBuffer"),
+]
 suppress_warnings = ["myst.header"]

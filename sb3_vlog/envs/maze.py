@@ -102,25 +102,25 @@ def goal_distances(cells: np.ndarray, goal: tuple[int, int] = GOAL) -> np.ndarra
 
 class MazeEnv(gym.Env):
     """
-        The paper's 10x10 maze (Sec. 5.1): start at (0, 0), reach the goal at (9, 9).
+    The paper's 10x10 maze (Sec. 5.1): start at (0, 0), reach the goal at (9, 9).
 
-        Observation: a Dict with
+    Observation: a Dict with
 
-        - ``"observation"`` (executor): the robot's cell ``(x, y)`` plus fresh uniform noise in
-          ``[-0.5, 0.5)`` on each coordinate every step, float32, shape ``(2,)``;
-        - ``"oracle"``: ``(x, y, d_g)``, the exact cell and the shortest-path distance to the goal
-          divided by its maximum (63), float32, shape ``(3,)``.
+    - ``"observation"`` (executor): the robot's cell ``(x, y)`` plus fresh uniform noise in
+      ``[-0.5, 0.5)`` on each coordinate every step, float32, shape ``(2,)``;
+    - ``"oracle"``: ``(x, y, d_g)``, the exact cell and the shortest-path distance to the goal
+      divided by its maximum (63), float32, shape ``(3,)``.
 
-        Actions: ``0 = N, 1 = S, 2 = E, 3 = W`` (gym-maze's order); a move into a wall leaves the robot
-        in place. Reward: ``+1`` on reaching the goal (the episode terminates), ``-0.001`` for every
-        other step. ``info`` holds the true ``"cell"`` (int array ``(x, y)``) and its ``"distance"``
-        (int, steps to the goal); every step's ``info`` also has ``"is_success"`` (the goal was reached),
+    Actions: ``0 = N, 1 = S, 2 = E, 3 = W`` (gym-maze's order); a move into a wall leaves the robot
+    in place. Reward: ``+1`` on reaching the goal (the episode terminates), ``-0.001`` for every
+    other step. ``info`` holds the true ``"cell"`` (int array ``(x, y)``) and its ``"distance"``
+    (int, steps to the goal); every step's ``info`` also has ``"is_success"`` (the goal was reached),
     which SB3's ``EvalCallback`` turns into a success rate.
 
-        :param max_episode_steps: truncate after this many steps (5000 as in the paper); ``None`` never truncates
-        :param render_mode: ``None`` or ``"rgb_array"`` (the maze, the goal in green, the robot in red
-            and its noisy executor reading as a dark dot)
-        :param cell_pixels: size of a cell in the rendered image
+    :param max_episode_steps: truncate after this many steps (5000 as in the paper); ``None`` never truncates
+    :param render_mode: ``None`` or ``"rgb_array"`` (the maze, the goal in green, the robot in red
+        and its noisy executor reading as a dark dot)
+    :param cell_pixels: size of a cell in the rendered image
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 10}

@@ -32,7 +32,15 @@ def normalize_oracle_keys(oracle_keys: str | Iterable[str]) -> tuple[str, ...]:
 
     :param oracle_keys: one key name or an iterable of key names
     :return: the key names as a tuple, in the given order
+    :raises ValueError: for ``None``, an empty or repeating list, or names that are not strings
     """
+    if oracle_keys is None:
+        raise ValueError(
+            "oracle_keys=None: name the observation key(s) that hold the oracle observation, e.g. "
+            f"oracle_keys={DEFAULT_ORACLE_KEYS!r} (the default; leave the argument out to use it)."
+        )
+    if not isinstance(oracle_keys, str) and not isinstance(oracle_keys, Iterable):
+        raise ValueError(f"oracle_keys must be a key name or a list of key names, got {oracle_keys!r}.")
     keys = (oracle_keys,) if isinstance(oracle_keys, str) else tuple(oracle_keys)
     if len(keys) == 0:
         raise ValueError("oracle_keys is empty: name at least one oracle key, e.g. oracle_keys=('oracle',).")

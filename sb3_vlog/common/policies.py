@@ -25,7 +25,7 @@ from sb3_vlog.common.deprecation import renamed_attributes
 from sb3_vlog.common.latent import DeterministicLatentHead
 from sb3_vlog.common.masking import apply_action_mask, check_action_masks
 from sb3_vlog.common.oracle import DEFAULT_ORACLE_KEYS, ObservationSplit
-from sb3_vlog.common.torch_layers import DuelingDecoder
+from sb3_vlog.common.torch_layers import DuelingDecoder, check_encoder_inputs
 
 GYM_API_HINT = (
     "You have passed a tuple to predict() instead of a Dict observation. You are probably mixing the Gym API with "
@@ -230,6 +230,14 @@ class GuidedQPolicy(BasePolicy):
         self.split = ObservationSplit.from_space(observation_space, oracle_keys, owner=owner)
         if not isinstance(action_space, spaces.Discrete):
             raise ValueError(f"{owner} needs a Discrete action space, got {action_space}.")
+        if int(action_space.start) != 0:
+            raise ValueError(
+                f"{owner} needs a Discrete action space starting at 0, got {action_space}: its Q values index the "
+                f"actions 0..{int(action_space.n) - 1}, which this env does not take. Shift them in a wrapper: "
+                f"gymnasium.wrappers.TransformAction(env, lambda a: a + {int(action_space.start)}, "
+                f"gymnasium.spaces.Discrete({int(action_space.n)}))."
+            )
+        check_encoder_inputs(observation_space, features_extractor_class, features_extractor_kwargs, normalize_images, owner)
         if hidden_size < 1:
             raise ValueError(f"hidden_size must be >= 1, got {hidden_size}.")
         super().__init__(

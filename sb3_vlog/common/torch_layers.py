@@ -9,13 +9,72 @@ twice the channels; for Mahjong the 93 executor and 18 oracle planes become 111 
 
 from __future__ import annotations
 
-from typing import cast
+from typing import Any, cast
 
 import gymnasium as gym
+import numpy as np
 import torch as th
 from gymnasium import spaces
-from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
+from stable_baselines3.common.preprocessing import is_image_space, is_image_space_channels_first
+from stable_baselines3.common.torch_layers import BaseFeaturesExtractor, CombinedExtractor
 from torch import nn
+
+NATURE_CNN_MIN_SIZE = 36
+"""The smallest height and width SB3's ``NatureCNN`` (which ``CombinedExtractor`` gives image keys) can read."""
+
+
+def _scalar_box_error(key: str | None, owner: str) -> ValueError:
+    where = "the observation" if key is None else f"key {key!r}"
+    return ValueError(
+        f"{owner}: {where} is a Box of shape () (a scalar); the encoders flatten each key per sample and need at "
+        "least one dimension. Give it shape (1,), e.g. spaces.Box(low, high, (1,)) and return np.array([x])."
+    )
+
+
+def check_encoder_inputs(
+    observation_space: spaces.Dict,
+    features_extractor_class: type[BaseFeaturesExtractor],
+    features_extractor_kwargs: dict[str, Any] | None,
+    normalize_images: bool,
+    owner: str,
+) -> None:
+    """
+    Refuse, naming the key and the fix, observations the encoder would crash on deep inside torch:
+    a ``Box`` of shape ``()`` (for SB3's ``CombinedExtractor`` and :class:`MLPEncoder`), and an
+    image smaller than :data:`NATURE_CNN_MIN_SIZE` in height or width (``CombinedExtractor`` gives
+    every image key to SB3's ``NatureCNN``, whose 8x8 stride-4, 4x4 stride-2 and 3x3 convolutions
+    need 36x36). Other encoders check their own inputs.
+
+    :param observation_space: the Dict observation space (every key the encoders read)
+    :param features_extractor_class: the encoder class
+    :param features_extractor_kwargs: its keyword arguments (``normalized_image``)
+    :param normalize_images: the policy's ``normalize_images``
+    :param owner: the policy's name, for the message
+    :raises ValueError: for such an input
+    """
+    if not issubclass(features_extractor_class, (CombinedExtractor, MLPEncoder)):
+        return
+    kwargs = features_extractor_kwargs or {}
+    normalized_image = bool(kwargs.get("normalized_image", not normalize_images))
+    for key, space in observation_space.spaces.items():
+        if not isinstance(space, spaces.Box):
+            continue
+        if space.shape == ():
+            raise _scalar_box_error(key, owner)
+        if not issubclass(features_extractor_class, CombinedExtractor):
+            continue
+        if not is_image_space(space, normalized_image=normalized_image):
+            continue
+        shape = space.shape
+        height, width = (shape[1], shape[2]) if is_image_space_channels_first(space) else (shape[0], shape[1])
+        if min(height, width) < NATURE_CNN_MIN_SIZE:
+            raise ValueError(
+                f"{owner}: key {key!r} is an image of {height}x{width} (shape {shape}, dtype {np.dtype(space.dtype)}); "
+                f"SB3's CombinedExtractor reads images with NatureCNN, which needs at least "
+                f"{NATURE_CNN_MIN_SIZE}x{NATURE_CNN_MIN_SIZE}. Pass policy_kwargs=dict(features_extractor_class="
+                "sb3_vlog.MinAtarCNN) (3x3 convolutions, for frames of 10x10 or so) or sb3_vlog.MLPEncoder (flattens it), "
+                "or your own features extractor."
+            )
 
 
 def _boxes(observation_space: gym.Space) -> list[tuple[str | None, spaces.Box]]:
@@ -68,6 +127,9 @@ class MLPEncoder(BaseFeaturesExtractor):
     def __init__(self, observation_space: gym.Space, features_dim: int = 256) -> None:
         super().__init__(observation_space, features_dim)
         boxes = _boxes(observation_space)
+        for key, box in boxes:
+            if box.shape == ():
+                raise _scalar_box_error(key, "MLPEncoder")
         self._keys = [k for k, _ in boxes]
         n_in = sum(int(th.tensor(box.shape).prod().item()) for _, box in boxes)
         self.net = nn.Sequential(nn.Linear(n_in, features_dim), nn.ReLU())

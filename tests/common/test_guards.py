@@ -42,6 +42,29 @@ def test_nan_reward_stops_learn_naming_step_and_term(cls: type) -> None:
     assert model.num_timesteps < 400  # it stopped, it did not train on
 
 
+class InfOracleAfter(gym.ObservationWrapper):
+    """The bandit, whose oracle key becomes inf from the ``start``-th observation on."""
+
+    def __init__(self, env: gym.Env, start: int) -> None:
+        super().__init__(env)
+        self.start = start
+        self.t = 0
+
+    def observation(self, observation: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        self.t += 1
+        if self.t < self.start:
+            return observation
+        return {**observation, "oracle": np.full_like(observation["oracle"], np.inf)}
+
+
+def test_non_finite_observation_stops_learn_naming_step_and_term() -> None:
+    model = VLOGDQN("MultiInputPolicy", InfOracleAfter(OracleHintBandit(**TOY), start=60), **SMALL)
+    stopped = r"training stopped at gradient step \d+ \(env step \d+\): non-finite loss=nan"
+    with pytest.raises(FloatingPointError, match=stopped):
+        model.learn(400)
+    assert model.num_timesteps < 400  # it stopped, it did not train on
+
+
 def test_the_check_reads_only_the_logged_means() -> None:
     # finite means: nothing is read per step (the per-step lists are not even tensors here)
     check_finite_logs({"loss": "not read"}, np.array([1.0]), "X", last_step=3)  # type: ignore[dict-item]

@@ -5,10 +5,12 @@ from __future__ import annotations
 from typing import Any, ClassVar
 
 import torch as th
-from stable_baselines3.common.type_aliases import GymEnv
+from stable_baselines3.common.buffers import ReplayBuffer
+from stable_baselines3.common.type_aliases import GymEnv, Schedule
 
 from sb3_vlog.common.base import GuidedDQNBase, ValueTerms
 from sb3_vlog.common.buffers import OracleReplayBufferSamples
+from sb3_vlog.common.oracle import DEFAULT_ORACLE_KEYS
 from sb3_vlog.common.vlog_core import VLOGMixin
 from sb3_vlog.vlog.policies import MultiInputPolicy, VLOGPolicy, VLOGQNetwork
 
@@ -30,10 +32,42 @@ class VLOGDQN(VLOGMixin, GuidedDQNBase):
     :param beta_init: initial KL coefficient beta (1e-5)
     :param target_kl: the KL target of the adaptive beta (50 in every task of the paper);
         ``None`` keeps beta fixed at ``beta_init`` (the paper's fixed-beta runs, Fig. 6)
-    :param kwargs: the DQN hyperparameters with the paper's defaults, see
-        :class:`~sb3_vlog.common.base.GuidedDQNBase` (learning_rate=1e-4, batch_size=128,
-        gamma=0.995, learning_starts=50_000, train_freq=4, target_update_interval=4_000,
-        exploration eps 0.1, no gradient clipping, oracle_keys=("oracle",), ...)
+    :param learning_rate: learning rate of Adam (1e-4), constant or a schedule of the remaining progress
+    :param buffer_size: size of the replay buffer (the paper's replay holds the whole run)
+    :param learning_starts: env steps of uniformly random actions before learning starts (50,000)
+    :param batch_size: minibatch size of each gradient step (128)
+    :param tau: soft-update coefficient of the target network (1 = the paper's hard copy)
+    :param gamma: discount factor (0.995)
+    :param train_freq: update the model every ``train_freq`` steps (4)
+    :param gradient_steps: gradient steps after each rollout (1)
+    :param replay_buffer_class: replay buffer class; ``None`` picks
+        :class:`~sb3_vlog.common.buffers.CompactDictReplayBuffer` (each observation stored once,
+        binary keys bit-packed) where the space allows it, else
+        :class:`~sb3_vlog.common.buffers.MaskedDictReplayBuffer`; both store next-state action masks.
+        SB3's own Dict buffers (``DictReplayBuffer``, ``HerReplayBuffer``) work too, with the
+        unmasked target; an env with action masks refuses them (they cannot store the next mask)
+    :param replay_buffer_kwargs: keyword arguments of the replay buffer
+    :param optimize_memory_usage: SB3's memory-saving replay layout; only ``False`` is accepted
+        (SB3 offers it for non-Dict observations only; the default
+        :class:`~sb3_vlog.common.buffers.CompactDictReplayBuffer` already stores each observation once)
+    :param target_update_interval: env steps between target-network updates (4,000 = 1,000 gradient steps)
+    :param exploration_fraction: fraction of training over which epsilon goes from its initial to its final value
+    :param exploration_initial_eps: initial epsilon (0.1: the paper's constant epsilon)
+    :param exploration_final_eps: final epsilon (0.1)
+    :param max_grad_norm: gradient-norm clipping; ``None`` (the paper) clips nothing
+    :param oracle_keys: the observation keys only available in training; every other key is executor
+    :param precision: ``"fp32"`` (default) or ``"bf16"``: the forward and backward passes of each
+        gradient step run under bf16 autocast, the weights, the optimizer state, the TD target and
+        the losses staying fp32 (see :mod:`sb3_vlog.common.precision`); several times faster for
+        wide layers on a CPU with AMX or AVX-512-BF16 units or a GPU with bf16. Where the device
+        has no bf16 units it warns once and runs in fp32. Saved with the model
+    :param stats_window_size: window size for the rollout logging
+    :param tensorboard_log: the log location for tensorboard (if None, no logging)
+    :param policy_kwargs: additional arguments of the policy (see the policy class)
+    :param verbose: verbosity level: 0 none, 1 info, 2 debug
+    :param seed: seed for the pseudo random generators
+    :param device: device (cpu, cuda, ...); ``"auto"`` uses the GPU if there is one
+    :param _init_setup_model: whether to build the networks at the creation of the instance
     """
 
     policy_aliases: ClassVar[dict[str, type[VLOGPolicy]]] = {"MultiInputPolicy": MultiInputPolicy}  # type: ignore[assignment]
@@ -47,12 +81,63 @@ class VLOGDQN(VLOGMixin, GuidedDQNBase):
         env: GymEnv | str,
         beta_init: float = 1e-5,
         target_kl: float | None = 50.0,
+        learning_rate: float | Schedule = 1e-4,
+        buffer_size: int = 1_000_000,
+        learning_starts: int = 50_000,
+        batch_size: int = 128,
+        tau: float = 1.0,
+        gamma: float = 0.995,
+        train_freq: int | tuple[int, str] = 4,
+        gradient_steps: int = 1,
+        replay_buffer_class: type[ReplayBuffer] | None = None,
+        replay_buffer_kwargs: dict[str, Any] | None = None,
+        optimize_memory_usage: bool = False,
+        target_update_interval: int = 4_000,
+        exploration_fraction: float = 0.1,
+        exploration_initial_eps: float = 0.1,
+        exploration_final_eps: float = 0.1,
+        max_grad_norm: float | None = None,
+        oracle_keys: str | tuple[str, ...] | list[str] = DEFAULT_ORACLE_KEYS,
+        precision: str = "fp32",
+        stats_window_size: int = 100,
+        tensorboard_log: str | None = None,
+        policy_kwargs: dict[str, Any] | None = None,
+        verbose: int = 0,
+        seed: int | None = None,
+        device: th.device | str = "auto",
         _init_setup_model: bool = True,
-        **kwargs: Any,
     ) -> None:
         self.beta_init = beta_init
         self.target_kl = target_kl
-        super().__init__(policy, env, _init_setup_model=False, **kwargs)
+        super().__init__(
+            policy,
+            env,
+            _init_setup_model=False,
+            learning_rate=learning_rate,
+            buffer_size=buffer_size,
+            learning_starts=learning_starts,
+            batch_size=batch_size,
+            tau=tau,
+            gamma=gamma,
+            train_freq=train_freq,
+            gradient_steps=gradient_steps,
+            replay_buffer_class=replay_buffer_class,
+            replay_buffer_kwargs=replay_buffer_kwargs,
+            optimize_memory_usage=optimize_memory_usage,
+            target_update_interval=target_update_interval,
+            exploration_fraction=exploration_fraction,
+            exploration_initial_eps=exploration_initial_eps,
+            exploration_final_eps=exploration_final_eps,
+            max_grad_norm=max_grad_norm,
+            oracle_keys=oracle_keys,
+            precision=precision,
+            stats_window_size=stats_window_size,
+            tensorboard_log=tensorboard_log,
+            policy_kwargs=policy_kwargs,
+            verbose=verbose,
+            seed=seed,
+            device=device,
+        )
         if _init_setup_model:
             self._setup_model()
 

@@ -13,7 +13,7 @@ def loaded_modules(statement: str) -> set[str]:
 def test_import_sb3_vlog_loads_no_runner_study_or_command() -> None:
     loaded = loaded_modules("import sb3_vlog")
     assert "sb3_vlog.vlog" in loaded and "sb3_vlog.registry" in loaded
-    for upper in ("sb3_vlog.experiments", "sb3_vlog.tune", "sb3_vlog.offline", "sb3_vlog.cli"):
+    for upper in ("sb3_vlog.experiments", "sb3_vlog.tune", "sb3_vlog.offline", "sb3_vlog.commands"):
         assert not any(m == upper or m.startswith(upper + ".") for m in loaded), upper
 
 
@@ -37,5 +37,5 @@ def test_the_old_registry_module_still_works() -> None:
 def test_the_command_prints_its_version() -> None:
     from sb3_vlog.version import __version__
 
-    out = subprocess.run([sys.executable, "-m", "sb3_vlog.cli", "--version"], capture_output=True, text=True, check=True)
+    out = subprocess.run([sys.executable, "-m", "sb3_vlog.commands", "--version"], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == f"sb3-vlog {__version__}"

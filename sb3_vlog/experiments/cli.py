@@ -1,233 +1,25 @@
-"""``sb3-vlog train`` and ``sb3-vlog plot``."""
+"""Deprecated: the ``sb3-vlog train`` and ``sb3-vlog plot`` commands moved to :mod:`sb3_vlog.commands.train`.
+
+This module still gives every name of :mod:`sb3_vlog.commands.train`, until sb3_vlog 0.3.0, and warns on import
+(``DeprecationWarning``); import :mod:`sb3_vlog.commands.train` instead.
+"""
 
 from __future__ import annotations
 
-import argparse
-import sys
-from pathlib import Path
-from typing import TYPE_CHECKING
+import importlib
+from typing import Any
 
-from sb3_vlog.common.settings import parse_assignments
-from sb3_vlog.registry import method_names
+from sb3_vlog.common.deprecation import warn_renamed
 
-if TYPE_CHECKING:
-    from sb3_vlog.experiments.parallel import RunRequest
+NEW_MODULE = "sb3_vlog.commands.train"
+
+warn_renamed("sb3_vlog.experiments.cli", NEW_MODULE, stacklevel=2)
 
 
-def register(subparsers: argparse._SubParsersAction) -> None:
-    """Add the ``train`` and ``plot`` commands to the ``sb3-vlog`` parser."""
-    train = subparsers.add_parser(
-        "train",
-        help="train methods on an env over seeds with the paper's defaults (parallel processes, resumable)",
-        description="Train one or more methods over one or more seeds with the paper's defaults (overridable "
-        "with --hp), evaluating with the paper's protocol (greedy and epsilon-greedy episodes every "
-        "max(steps/200, 5000) env steps). Each run writes config.json, monitor.csv, evaluations.npz, "
-        "train_stats.csv, tb/, checkpoint/ and, once finished, model.zip and result.json into its directory.",
-        epilog="examples:\n"
-        "  sb3-vlog train --env sb3_vlog/Maze-v0 --algo vlog --steps 3000\n"
-        "  sb3-vlog train --env sb3_vlog/Maze-v0 --algo vlog baseline --seeds 0 1 --jobs 2 --steps 4000000 --out runs/maze\n"
-        "  sb3-vlog train --resume runs/maze --jobs 2",
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
-    train.add_argument("--env", help="Gymnasium id, e.g. sb3_vlog/Maze-v0")
-    train.add_argument("--algo", nargs="+", metavar="ALGO", help=f"method(s): {', '.join(method_names())}")
-    train.add_argument("--seed", type=int, default=None, help="one seed (default 0); --seeds runs several")
-    train.add_argument("--seeds", type=int, nargs="+", default=None, metavar="SEED", help="several seeds, e.g. 0 1 2")
-    train.add_argument("--steps", type=int, help="training budget in env steps (>= 1)")
-    train.add_argument("--teacher", default=None, help="path of a trained OracleDQN model (opd only)")
-    train.add_argument(
-        "--out",
-        default=None,
-        help="run directory for a single run (default runs/<env>/<algo>/seed_<seed>); with several runs, "
-        "their parent (each run in <out>/<algo>/seed_<seed>)",
-    )
-    train.add_argument("--overwrite", action="store_true", help="replace existing run directories")
-    train.add_argument(
-        "--resume",
-        nargs="+",
-        default=None,
-        metavar="DIR",
-        help="continue interrupted runs from their last checkpoint: run directories, or a parent of several",
-    )
-    train.add_argument(
-        "--hp",
-        nargs="*",
-        default=[],
-        metavar="KEY=VALUE",
-        help="hyperparameter overrides, e.g. learning_starts=1000 policy_kwargs.hidden_size=64",
-    )
-    train.add_argument("--env-kwargs", nargs="*", default=[], metavar="KEY=VALUE", help="gymnasium.make arguments")
-    train.add_argument(
-        "--eval-freq", type=int, default=None, help="env steps between evaluations (default max(steps/200, 5000))"
-    )
-    train.add_argument(
-        "--eval-episodes", type=int, default=10, help="greedy and epsilon-greedy episodes per evaluation (default 10)"
-    )
-    train.add_argument(
-        "--checkpoint-freq",
-        type=int,
-        default=None,
-        help="env steps between checkpoints (default: the evaluation interval; 0: none)",
-    )
-    train.add_argument(
-        "--jobs", type=int, default=1, help="parallel runs, one process each (default 1; one per core is fastest)"
-    )
-    train.add_argument("--threads", type=int, default=1, help="torch threads per run (default 1)")
-    train.add_argument("--device", default="auto", help="torch device: auto, cpu or cuda (default auto)")
-    train.add_argument("--no-progress", action="store_true", help="hide the progress bar")
-    train.add_argument("--verbose", type=int, default=0, help="SB3 verbosity of a single in-process run (default 0)")
-    train.set_defaults(func=_train)
-
-    plot = subparsers.add_parser(
-        "plot",
-        help="learning curves (mean ± SEM over seeds) and the maze latent PCA, as PNG",
-        description="Read every run (config.json + evaluations.npz) below the given directories and draw one "
-        "learning-curve PNG per env; --pca adds the maze latent PCA coloured by distance to the goal (Fig. 2C).",
-    )
-    plot.add_argument("dirs", nargs="+", help="run directories or their parents")
-    plot.add_argument("--out", default="plots", help="where to write the PNG files")
-    plot.add_argument(
-        "--metric",
-        choices=["return", "success", "eps_success"],
-        default="return",
-        help="evaluation return, greedy success rate or epsilon-greedy success rate (default return)",
-    )
-    plot.add_argument("--normalize-by", default=None, help="divide returns by this method's final return (e.g. oracle)")
-    plot.add_argument("--pca", action="store_true", help="also draw the maze latent PCA (needs maze runs' model.zip)")
-    plot.set_defaults(func=_plot)
+def __getattr__(name: str) -> Any:
+    # imported when a name is asked for, by importlib: no module below sb3_vlog.commands imports it (.importlinter)
+    return getattr(importlib.import_module(NEW_MODULE), name)
 
 
-def _train(args: argparse.Namespace) -> int:
-    try:
-        requests = _train_requests(args)
-    except (ValueError, FileNotFoundError, FileExistsError) as err:
-        print(f"sb3-vlog train: {err}", file=sys.stderr)
-        return 2
-    from sb3_vlog.experiments.parallel import RunOutcome, run_in_process, run_many
-
-    if len(requests) == 1 and args.jobs == 1:
-        outcomes: list[RunOutcome] = [
-            run_in_process(requests[0], threads=args.threads, progress_bar=not args.no_progress, verbose=args.verbose)
-        ]
-    else:
-        outcomes = run_many(requests, jobs=args.jobs, threads=args.threads, progress_bar=not args.no_progress)
-    failed = 0
-    for outcome in outcomes:
-        request, result = outcome.request, outcome.result
-        if result is None:
-            failed += 1
-            hint = f"; continue it with: sb3-vlog train --resume {request.out_dir}" if outcome.error == "interrupted" else ""
-            print(f"{request.label} on {request.env_id}: not finished ({outcome.error}){hint}")
-            continue
-        success = f", success {result.success_rates[-1]:.2f}" if result.success_rates else ""
-        beta = f", beta {result.final_beta:.3g}" if result.final_beta is not None else ""
-        print(
-            f"{result.algo} on {result.env_id} (seed {result.seed}, {result.steps} steps): final return "
-            f"{result.final_return:.3f}{success}, mean over evaluations {result.auc_return:.3f}{beta}; "
-            f"{result.wall_time_s:.0f} s ({result.eval_wall_time_s:.0f} s evaluating); written to {result.out_dir}"
-        )
-    return 1 if failed else 0
-
-
-def _train_requests(args: argparse.Namespace) -> list[RunRequest]:
-    """The runs a ``train`` command asks for, checked before anything runs."""
-    from sb3_vlog.experiments.checkpoint import CHECKPOINT_DIR
-    from sb3_vlog.experiments.parallel import RunRequest
-    from sb3_vlog.registry import get_method
-
-    if args.jobs < 1 or args.threads < 1:
-        raise ValueError(f"--jobs and --threads must be >= 1, got {args.jobs} and {args.threads}.")
-    if args.resume is not None:
-        dirs: list[Path] = []
-        for given in map(Path, args.resume):
-            found = [given] if (given / "config.json").is_file() else sorted(p.parent for p in given.rglob("config.json"))
-            if not found:
-                raise FileNotFoundError(f"--resume {given}: no run directory (config.json) there or below.")
-            dirs += [d for d in found if not (d / "result.json").is_file()]
-        missing = [str(d) for d in dirs if not (d / CHECKPOINT_DIR / "state.pkl").is_file()]
-        if missing:
-            raise FileNotFoundError(f"--resume: these runs have no checkpoint to continue from: {', '.join(missing)}.")
-        if not dirs:
-            raise ValueError(f"--resume {' '.join(args.resume)}: every run there has already finished (result.json).")
-        return [RunRequest.resume_of(d, args.device) for d in dirs]
-    if args.env is None or args.algo is None or args.steps is None:
-        raise ValueError("--env, --algo and --steps are required (or --resume DIR to continue runs).")
-    if args.steps < 1:
-        raise ValueError(f"--steps must be >= 1 env step, got {args.steps}.")
-    if args.eval_episodes < 1:
-        raise ValueError(f"--eval-episodes must be >= 1, got {args.eval_episodes}.")
-    if args.seed is not None and args.seeds is not None:
-        raise ValueError("give --seed or --seeds, not both.")
-    seeds = args.seeds if args.seeds is not None else [args.seed if args.seed is not None else 0]
-    for algo in args.algo:
-        get_method(algo)
-    hyperparams = parse_assignments(args.hp)
-    env_kwargs = parse_assignments(args.env_kwargs)
-    single = len(args.algo) * len(seeds) == 1
-    requests = []
-    for algo in args.algo:
-        for seed in seeds:
-            if single and args.out is not None:
-                out = Path(args.out)
-            else:
-                parent = Path(args.out) if args.out is not None else Path("runs") / args.env.replace("/", "_")
-                out = parent / algo / f"seed_{seed}"
-            if out.exists() and any(out.iterdir()):
-                if not args.overwrite:
-                    raise FileExistsError(
-                        f"{out} already holds a run: pass --overwrite to replace it, --resume {out} to continue it, "
-                        "or choose another --out."
-                    )
-                _remove_run(out)
-            requests.append(
-                RunRequest(
-                    env_id=args.env,
-                    algo=algo,
-                    seed=seed,
-                    steps=args.steps,
-                    out_dir=str(out),
-                    hyperparams=hyperparams,
-                    env_kwargs=env_kwargs,
-                    teacher=args.teacher,
-                    eval_freq=args.eval_freq,
-                    n_eval_episodes=args.eval_episodes,
-                    device=args.device,
-                    checkpoint_freq=args.checkpoint_freq,
-                )
-            )
-    return requests
-
-
-RUN_FILES = (
-    "config.json",
-    "monitor.csv",
-    "evaluations.npz",
-    "train_stats.csv",
-    "model.zip",
-    "result.json",
-)
-RUN_DIRS = ("tb", "checkpoint", "checkpoint.tmp", "checkpoint.old")
-
-
-def _remove_run(out: Path) -> None:
-    """Remove the files of a run (and only those) before ``--overwrite`` starts it afresh."""
-    import shutil
-
-    if not (out / "config.json").is_file():
-        raise FileExistsError(f"{out} is not empty and holds no run (config.json): refusing to overwrite it.")
-    for name in RUN_FILES:
-        (out / name).unlink(missing_ok=True)
-    for name in RUN_DIRS:
-        shutil.rmtree(out / name, ignore_errors=True)
-
-
-def _plot(args: argparse.Namespace) -> int:
-    from sb3_vlog.experiments.plotting import find_runs, plot_learning_curves, plot_maze_pca
-
-    runs = find_runs(args.dirs)
-    written = plot_learning_curves(runs, args.out, metric=args.metric, normalize_by=args.normalize_by)
-    if args.pca:
-        written += plot_maze_pca(runs, args.out)
-    for path in written:
-        print(path)
-    return 0
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(dir(importlib.import_module(NEW_MODULE))))

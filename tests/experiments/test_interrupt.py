@@ -14,7 +14,7 @@ import pytest
 @pytest.mark.skipif(sys.platform == "win32", reason="process groups and SIGINT are POSIX")
 def test_ctrl_c_keeps_finished_runs_and_the_rest_resume(tmp_path: Path) -> None:
     out = tmp_path / "runs"
-    cli = [sys.executable, "-m", "sb3_vlog.cli", "train"]
+    cli = [sys.executable, "-m", "sb3_vlog.commands", "train"]
     args = ["--env", "sb3_vlog/Maze-v0", "--algo", "vlog", "baseline", "--seeds", "0", "--jobs", "1", "--steps", "3000"]
     args += ["--eval-freq", "500", "--eval-episodes", "2", "--no-progress", "--out", str(out)]
     args += ["--hp", "learning_starts=300", "policy_kwargs.hidden_size=16", "--env-kwargs", "max_episode_steps=100"]

@@ -6,7 +6,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from sb3_vlog.cli import main
+from sb3_vlog.commands import main
 from sb3_vlog.experiments import run_experiment
 from sb3_vlog.experiments.algos import env_defaults, get_method, parse_assignments
 from sb3_vlog.experiments.plotting import find_runs, mean_sem

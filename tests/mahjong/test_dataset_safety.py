@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from sb3_vlog.cli import main
+from sb3_vlog.commands import main
 from sb3_vlog.mahjong import builder
 from sb3_vlog.mahjong.builder import build_dataset, scan_log_dir
 from sb3_vlog.mahjong.dataset import DATASET_FILES, MahjongDataset, assign_splits

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from sb3_vlog.cli import main
+from sb3_vlog.commands import main
 
 
 def test_build_dataset_command(tenhou_logs: list[Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

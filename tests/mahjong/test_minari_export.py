@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from sb3_vlog.cli import main
+from sb3_vlog.commands import main
 from sb3_vlog.mahjong.dataset import MahjongDataset
 from sb3_vlog.mahjong.minari_export import DEFAULT_DATASET_ID, FINAL_DECISION_TYPE, episode_rows, export_minari
 

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from sb3_vlog.cli import main
+from sb3_vlog.commands import main
 
 SMALL_HP = ["batch_size=16", "policy_kwargs.hidden_size=16", "target_update_interval=2"]
 

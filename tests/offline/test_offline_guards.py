@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 import torch as th
 
-from sb3_vlog.cli import main
+from sb3_vlog.commands import main
 from sb3_vlog.mahjong.dataset import MahjongDataset
 from sb3_vlog.offline.models import load_model, make_offline_model
 

@@ -11,7 +11,7 @@ import pytest
 import torch as th
 from stable_baselines3.common.env_util import make_vec_env
 
-from sb3_vlog.cli import main
+from sb3_vlog.commands import main
 from sb3_vlog.envs import HINT_BANDIT_ID, MASKED_HINT_ID, MAZE_ID
 from sb3_vlog.envs.toy import MaskedHintEnv, OracleHintBandit
 from sb3_vlog.experiments.algos import get_method, method_names

@@ -26,7 +26,7 @@ TINY_HP = [
     "policy_kwargs.hidden_size=16",
 ]
 TINY_STEPS = 200
-TINY_EVAL = ["--eval-freq", "100", "--n-eval-episodes", "5"]
+TINY_EVAL = ["--eval-freq", "100", "--eval-episodes", "5"]
 
 
 def postgres_url() -> str:
@@ -99,4 +99,6 @@ def spawn(args: list[str], log: Path) -> subprocess.Popen:
     """Run ``sb3-vlog ARGS`` in a new process, output to ``log``."""
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     handle = log.open("w")
-    return subprocess.Popen([sys.executable, "-m", "sb3_vlog.cli", *args], stdout=handle, stderr=subprocess.STDOUT, env=env)
+    return subprocess.Popen(
+        [sys.executable, "-m", "sb3_vlog.commands", *args], stdout=handle, stderr=subprocess.STDOUT, env=env
+    )

@@ -9,7 +9,7 @@ import optuna
 import pytest
 from optuna.trial import TrialState
 
-from sb3_vlog.cli import main
+from sb3_vlog.commands import main
 from sb3_vlog.tune.plotting import beta_study_points, format_points, plot_beta_study
 from sb3_vlog.tune.storage import make_storage
 from sb3_vlog.tune.study import (

@@ -10,7 +10,7 @@ from pathlib import Path
 import optuna
 import pytest
 
-from sb3_vlog.cli import main
+from sb3_vlog.commands import main
 from sb3_vlog.tune.storage import make_storage
 from sb3_vlog.tune.study import BetaStudyConfig, open_study
 
@@ -46,7 +46,7 @@ def test_bad_settings_exit_2_before_any_trial(
 ) -> None:
     url = f"sqlite:///{tmp_path / 's.db'}"
     args = {"--env": TOY, "--steps": str(TINY_STEPS), "--hp": list(TINY_HP), "--env-kwargs": []} | change
-    argv = ["study", kind, "--storage", url, "--study-name", "bad", "--n-trials", "1"]
+    argv = ["study", kind, "--storage", url, "--study-name", "bad", "--max-trials", "1"]
     for flag, value in args.items():
         argv += [flag, *value] if isinstance(value, list) else [flag, value]
     assert main(argv) == 2
@@ -105,7 +105,7 @@ def test_workers_import_only_trusted_modules(evil_module: str, tmp_path: Path, c
         env_modules=[evil_module],
     )
     open_study(make_storage(url, None, None), "shared", config, "beta")  # as written by someone else
-    join = ["study", "beta", "--storage", url, "--study-name", "shared", "--n-trials", "0"]
+    join = ["study", "beta", "--storage", url, "--study-name", "shared", "--max-trials", "0"]
     assert main(join) == 2
     errors = _errors(capsys)
     assert len(errors) == 1 and f"--trust-module {evil_module}" in errors[0] and "env_modules" in errors[0]

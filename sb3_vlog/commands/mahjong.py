@@ -1,0 +1,459 @@
+"""The ``sb3-vlog mahjong`` command group.
+
+Sub-commands: ``build-dataset`` (Tenhou logs -> dataset), ``verify-dataset``, ``export-minari``
+(the dataset in Minari's format), ``arena`` (matches between players), ``train`` (offline CQL / BC
+training, :mod:`sb3_vlog.offline`) and ``accuracy`` (held-out agreement with the recorded actions).
+The data side (:mod:`sb3_vlog.mahjong`) knows nothing of the trainer: this module joins the two,
+e.g. it hands the arena :func:`sb3_vlog.offline.load_arena_player` as its model loader.
+
+More sub-commands are added through :data:`SUBCOMMANDS`: each entry is a function that receives
+the group's sub-parser collection and adds one sub-command (:func:`~sb3_vlog.commands.parsing.add_command`,
+then :func:`~sb3_vlog.commands.parsing.set_command` or ``set_defaults(func=...)``); ``sb3-vlog``
+runs it with the one-line error style (exit status 2, see :mod:`sb3_vlog.commands.errors`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import functools
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+from sb3_vlog.commands.errors import run_command
+from sb3_vlog.commands.parsing import (
+    add_command,
+    add_device,
+    add_progress,
+    add_seed,
+    add_threads,
+    add_verbose,
+    method_name,
+    set_command,
+)
+
+EXIT_NOTES = "Exit status: 0 on success; 2 when it fails (one line on stderr names the problem)."
+
+
+def command(name: str, func: Callable[[argparse.Namespace], int]) -> Callable[[argparse.Namespace], int]:
+    """
+    ``func`` run with the one-line error style of ``sb3-vlog mahjong NAME`` (exit status 2).
+
+    ``sb3-vlog`` already runs every command so; this wrapper is for calling ``func`` directly.
+    """
+
+    @functools.wraps(func)
+    def run(args: argparse.Namespace) -> int:
+        return run_command(f"sb3-vlog mahjong {name}", func, args)
+
+    return run
+
+
+def _add_trust_module(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--trust-module",
+        action="append",
+        default=[],
+        metavar="NAME",
+        help="a module outside sb3_vlog that a model file may name (its class); by default only sb3_vlog's are imported. "
+        "Model files run code when loaded: load only files you trust.",
+    )
+
+
+def _add_build_dataset(sub: Any) -> None:
+    p = add_command(
+        sub,
+        "build-dataset",
+        help="replay Tenhou logs into an offline dataset",
+        description="Replay every Tenhou log under LOG_DIR (mjlog XML, plain or gzip, any file name) with pymahjong "
+        "and write a bit-packed, memory-mapped dataset to OUT, with metadata.json (counts, checksums) and report.txt "
+        "listing every skipped entry and why. The dataset is built beside OUT and moved in only when complete: a "
+        "failed or killed build leaves an existing dataset as it was.",
+        examples=[
+            "sb3-vlog mahjong build-dataset logs/ data/tenhou --workers 2",
+            "sb3-vlog mahjong build-dataset logs/2019 data/tenhou --validation-fraction 0.05 --overwrite",
+        ],
+        notes=EXIT_NOTES,
+    )
+    p.add_argument("log_dir", metavar="LOG_DIR", help="directory of Tenhou logs (searched recursively), or one log file")
+    p.add_argument("out", metavar="OUT", help="dataset directory to create")
+    p.add_argument("--workers", type=int, default=None, metavar="N", help="replaying processes (default: all cores)")
+    p.add_argument(
+        "--validation-fraction", type=float, default=0.1, metavar="F", help="share of games in the validation split"
+    )
+    p.add_argument("--overwrite", action="store_true", help="replace an existing dataset at OUT (only its files; others stay)")
+    p.add_argument(
+        "--max-log-mb",
+        type=float,
+        default=64.0,
+        metavar="MIB",
+        help="skip logs larger than this many MiB, on disk or decompressed (a game log is ~0.1 MiB)",
+    )
+    set_command(p, _run_build_dataset)
+
+
+def _run_build_dataset(args: argparse.Namespace) -> int:
+    from sb3_vlog.mahjong import build_dataset
+    from sb3_vlog.mahjong.dataset import format_report
+
+    if not args.max_log_mb > 0:
+        raise ValueError(f"--max-log-mb must be > 0, got {args.max_log_mb}.")
+    metadata = build_dataset(
+        args.log_dir,
+        args.out,
+        workers=args.workers,
+        validation_fraction=args.validation_fraction,
+        overwrite=args.overwrite,
+        max_log_bytes=max(1, int(args.max_log_mb * (1 << 20))),
+    )
+    print(format_report(metadata), end="")
+    print(f"written to {Path(args.out).resolve()} (report: report.txt, metadata: metadata.json)")
+    return 0
+
+
+def _add_arena(sub: Any) -> None:
+    p = add_command(
+        sub,
+        "arena",
+        help="play matches between 2 or 4 players on pymahjong's MahjongEnv",
+        description="Two players A B: the paper's Table 1 protocol (A twice against B twice, seats rotating, A's two "
+        "payoffs summed, a match is won when an A ranks first). Four players A B C D: Table 2 (payoff, match win rate, "
+        "hand win rate, deal-in rate of each). A player is 'random' or a saved model, loaded by --loader (by default "
+        "any saved sb3_vlog model, played greedily over the legal actions).",
+        examples=[
+            "sb3-vlog mahjong arena runs/vlog/model.zip runs/baseline/model.zip --matches 1000",
+            "sb3-vlog mahjong arena vlog.zip baseline.zip oracle.zip random --matches 200 --csv table2.csv",
+            "sb3-vlog mahjong arena mine.zip random --matches 10 --loader my_package.players:load",
+        ],
+        notes=EXIT_NOTES,
+    )
+    p.add_argument("players", nargs="+", metavar="PLAYER", help="2 or 4 players: 'random' or a saved model")
+    p.add_argument("--matches", type=int, required=True, metavar="N", help="number of matches (8 hands each)")
+    p.add_argument("--hands", type=int, default=8, metavar="N", help="hands per match (8 in the paper)")
+    p.add_argument("--workers", type=int, default=None, metavar="N", help="processes (default: all cores)")
+    add_seed(p, 0, help="seed of the deals and the players")
+    p.add_argument(
+        "--loader",
+        default=None,
+        metavar="MODULE:FUNCTION",
+        help="function that loads a saved model given its path (default: sb3_vlog.offline.load_arena_player, any saved "
+        "sb3_vlog model)",
+    )
+    p.add_argument(
+        "--csv", default=None, metavar="FILE", help="write the summary to this CSV file (per-match rows go next to it)"
+    )
+    _add_trust_module(p)
+    set_command(p, _run_arena)
+
+
+def _run_arena(args: argparse.Namespace) -> int:
+    from sb3_vlog.mahjong import run_arena
+    from sb3_vlog.mahjong.arena import format_summary, write_csv
+
+    if len(args.players) not in (2, 4):
+        raise ValueError(f"give 2 or 4 players, got {len(args.players)}.")
+    loader: Any = args.loader
+    if loader is None:  # the trainer's loader: the arena itself knows nothing of sb3_vlog.offline
+        from sb3_vlog.offline import load_arena_player
+
+        loader = functools.partial(load_arena_player, trusted_modules=tuple(args.trust_module))
+    started = time.time()
+    result = run_arena(
+        args.players,
+        n_matches=args.matches,
+        hands_per_match=args.hands,
+        workers=args.workers,
+        seed=args.seed,
+        loader=loader,
+    )
+    print(format_summary(result))
+    print(f"{args.matches} matches in {time.time() - started:.1f} s")
+    if args.csv:
+        paths = write_csv(result, args.csv)
+        print("written: " + ", ".join(str(p) for p in paths))
+    return 0
+
+
+def _add_train(sub: Any) -> None:
+    from sb3_vlog.offline import OFFLINE_HYPERPARAMS
+    from sb3_vlog.offline.run import DEFAULT_REWARD_SCALE
+
+    p = add_command(
+        sub,
+        "train",
+        help="train a method offline from a dataset (CQL or behaviour cloning)",
+        description="Train a method from an offline dataset with the CQL term (Q-learning + cql_alpha * "
+        "(logsumexp Q - Q[a])) or by behaviour cloning (cross-entropy + KL / |A| for VLOG). The paper's defaults "
+        f"({', '.join(f'{k}={v}' for k, v in OFFLINE_HYPERPARAMS.items())}, MahjongCNN, hidden 1024) are overridden "
+        "with --hp. Writes config.json, tb/ (TensorBoard and progress.csv), checkpoints/, model.zip and result.json "
+        "(held-out accuracy) into --out; an existing run there is refused unless --overwrite. A NaN/inf loss, KL or "
+        "beta stops the run with an error (exit status 2).",
+        examples=[
+            "sb3-vlog mahjong train --dataset data/tenhou --algo vlog --objective cql --steps 2000000 --out runs/vlog-cql",
+            "sb3-vlog mahjong train --dataset data/tenhou --algo baseline --objective bc --steps 100000 --out runs/bc "
+            "--hp batch_size=256",
+            "sb3-vlog mahjong train --dataset data/tenhou --algo opd --objective cql --steps 2000000 --out runs/opd "
+            "--teacher runs/oracle-cql/model.zip",
+        ],
+        notes=EXIT_NOTES,
+    )
+    names = offline_method_names()
+    p.add_argument("--dataset", required=True, metavar="DIR", help="dataset directory (sb3-vlog mahjong build-dataset)")
+    p.add_argument(
+        "--algo",
+        required=True,
+        metavar="ALGO",
+        type=method_name(offline_method_names, what="offline method"),
+        help=f"the method, one of: {', '.join(names)}",
+    )
+    p.add_argument("--objective", required=True, choices=["cql", "bc"], help="cql (all methods) or bc (not opd)")
+    p.add_argument("--steps", type=int, required=True, help="gradient steps (the paper: 2,000,000)")
+    p.add_argument(
+        "--out", required=True, metavar="DIR", help="run directory (refused when it holds a run, unless --overwrite)"
+    )
+    p.add_argument("--overwrite", action="store_true", help="replace the run in --out (only its files)")
+    p.add_argument("--verify", action="store_true", help="check the dataset's checksums before training")
+    p.add_argument("--teacher", default=None, metavar="PATH", help="a trained OracleDQN model .zip (opd only)")
+    p.add_argument(
+        "--hp",
+        nargs="*",
+        default=[],
+        metavar="KEY=VALUE",
+        help="overrides, e.g. batch_size=256 learning_rate=3e-4 target_update_interval=100 "
+        "policy_kwargs.hidden_size=256; objective settings cql_alpha=1.0 cql_logsumexp_over=all|legal "
+        "bc_logits_over=legal|all",
+    )
+    add_seed(p, 0, help="seed of the model's initialisation, the sampling and the augmentation")
+    add_device(p)
+    p.add_argument(
+        "--reward-scale", type=float, default=DEFAULT_REWARD_SCALE, metavar="F", help="factor on the rewards in points"
+    )
+    p.add_argument("--no-augment", action="store_true", help="train without the tile-symmetry augmentation")
+    p.add_argument("--log-interval", type=int, default=100, metavar="STEPS", help="gradient steps between log lines")
+    p.add_argument(
+        "--eval-freq",
+        type=int,
+        default=0,
+        metavar="STEPS",
+        help="gradient steps between validation evaluations; 0: only at the end",
+    )
+    p.add_argument(
+        "--eval-records", type=int, default=4096, metavar="N", help="validation records of the periodic evaluations"
+    )
+    p.add_argument(
+        "--checkpoint-freq", type=int, default=0, metavar="STEPS", help="gradient steps between checkpoints; 0: none"
+    )
+    add_threads(p, None, what="the training")
+    add_progress(p, True)
+    add_verbose(p)
+    set_command(p, _run_train)
+
+
+def _run_train(args: argparse.Namespace) -> int:
+    from sb3_vlog.common.settings import parse_assignments
+    from sb3_vlog.offline import AccuracyReport, format_accuracy, run_offline
+
+    if args.threads is not None:
+        if args.threads < 1:
+            raise ValueError(f"--threads must be >= 1, got {args.threads}.")
+        import torch
+
+        torch.set_num_threads(args.threads)
+    result = run_offline(
+        args.dataset,
+        args.algo,
+        args.objective,
+        steps=args.steps,
+        out_dir=args.out,
+        hyperparams=parse_assignments(args.hp),
+        teacher=args.teacher,
+        seed=args.seed,
+        device=args.device,
+        reward_scale=args.reward_scale,
+        augment=not args.no_augment,
+        log_interval=args.log_interval,
+        eval_freq=args.eval_freq,
+        eval_max_records=args.eval_records,
+        checkpoint_freq=args.checkpoint_freq,
+        progress_bar=args.progress,
+        verbose=args.verbose,
+        overwrite=args.overwrite,
+        verify=args.verify,
+    )
+    stats = ", ".join(f"{k} {v:.4g}" for k, v in result.final_stats.items())
+    print(f"{args.algo} {args.objective}: {result.steps} gradient steps in {result.wall_time_s:.0f} s; last {stats}")
+    if result.accuracy is not None:
+        acc = result.accuracy
+        report = AccuracyReport(acc["split"], acc["records"], acc["correct"], acc["random_legal"], acc["per_type"])
+        print(f"held-out ({report.split}) top-1 agreement with the recorded actions:")
+        print(format_accuracy(report))
+    print(f"written to {Path(args.out).resolve()} (model.zip, tb/, result.json)")
+    return 0
+
+
+def _add_accuracy(sub: Any) -> None:
+    p = add_command(
+        sub,
+        "accuracy",
+        help="top-1 agreement of a model with the recorded actions, per decision type",
+        description="Greedy action over the legal actions (model.predict with the action mask, deterministic) on "
+        "every record of a split (default: validation, held out by game), compared with the action taken in the "
+        "log; overall and per decision type, beside the expected agreement of a random legal action. The model "
+        "sees the executor observation only (the Oracle method also gets the oracle, which it acts on).",
+        examples=[
+            "sb3-vlog mahjong accuracy runs/vlog-cql/model.zip --dataset data/tenhou",
+            "sb3-vlog mahjong accuracy runs/bc/model.zip --dataset data/tenhou --max-records 100000 --json acc.json",
+        ],
+        notes=EXIT_NOTES,
+    )
+    p.add_argument("model", metavar="MODEL", help="a saved sb3_vlog model (.zip)")
+    p.add_argument("--dataset", required=True, metavar="DIR", help="dataset directory")
+    p.add_argument(
+        "--split", default="validation", choices=["validation", "train"], help="the split to evaluate (validation: held out)"
+    )
+    p.add_argument("--batch-size", type=int, default=4096, metavar="N", help="records per predict call")
+    p.add_argument("--max-records", type=int, default=None, metavar="N", help="evaluate only the first N records of the split")
+    add_device(p)
+    p.add_argument("--json", default=None, metavar="FILE", help="also write the report to this JSON file")
+    add_progress(p, True, what="the evaluation")
+    p.add_argument("--verify", action="store_true", help="check the dataset's checksums first")
+    _add_trust_module(p)
+    set_command(p, _run_accuracy)
+
+
+def _run_accuracy(args: argparse.Namespace) -> int:
+    import json
+
+    from sb3_vlog.common.guards import check_finite_parameters
+    from sb3_vlog.mahjong import MahjongDataset
+    from sb3_vlog.offline import evaluate_accuracy, format_accuracy, load_model
+
+    dataset = MahjongDataset(args.dataset, device="cpu", verify=args.verify)
+    if dataset.n_records(args.split) == 0:
+        raise ValueError(f"the {args.split!r} split of {args.dataset} has no records.")
+    model = load_model(args.model, device=args.device, trusted_modules=args.trust_module)
+    check_finite_parameters(model.policy, args.model)  # a diverged model's argmax is action 0 everywhere
+    report = evaluate_accuracy(
+        model, dataset, args.split, batch_size=args.batch_size, max_records=args.max_records, progress=args.progress
+    )
+    print(f"{args.model} ({type(model).__name__}) on {args.dataset}, {args.split} split: {report.records} records")
+    print(format_accuracy(report))
+    if args.json:
+        Path(args.json).write_text(json.dumps(report.to_dict(), indent=2))
+        print(f"written: {args.json}")
+    return 0
+
+
+def _add_verify_dataset(sub: Any) -> None:
+    p = add_command(
+        sub,
+        "verify-dataset",
+        help="check a dataset's files against the checksums in its metadata.json",
+        description="Read every array of a dataset and compare its size and SHA-256 with metadata.json, and check "
+        "the record links; exit status 2 naming the first file that does not match.",
+        examples=["sb3-vlog mahjong verify-dataset data/tenhou"],
+        notes=EXIT_NOTES,
+    )
+    p.add_argument("dataset", metavar="DATASET", help="dataset directory")
+    set_command(p, _run_verify_dataset)
+
+
+def _run_verify_dataset(args: argparse.Namespace) -> int:
+    from sb3_vlog.mahjong import MahjongDataset
+
+    dataset = MahjongDataset(args.dataset, device="cpu")
+    digests = dataset.verify()
+    print(f"{args.dataset}: {len(digests)} arrays, {len(dataset)} records: every checksum matches metadata.json")
+    return 0
+
+
+def _add_export_minari(sub: Any) -> None:
+    from sb3_vlog.mahjong.minari_export import DEFAULT_DATASET_ID
+
+    p = add_command(
+        sub,
+        "export-minari",
+        help="write a dataset as a Minari dataset (offline-RL format of the Farama Foundation)",
+        description="Write DATASET (sb3-vlog mahjong build-dataset) as the Minari dataset OUT/DATASET_ID/data: one "
+        "episode per player and hand, Dict observations (executor and oracle), actions, rewards, terminations, the "
+        "legal actions in infos['action_mask'], with metadata; then load it back with Minari's own loader. Read it "
+        "with MINARI_DATASETS_PATH=OUT and minari.load_dataset(DATASET_ID). Needs pip install 'sb3-vlog[minari]'.",
+        examples=[
+            "sb3-vlog mahjong export-minari data/tenhou minari_datasets",
+            "sb3-vlog mahjong export-minari data/tenhou minari_datasets --data-format hdf5 --overwrite",
+        ],
+        notes=EXIT_NOTES,
+    )
+    p.add_argument("dataset", metavar="DATASET", help="dataset directory (sb3-vlog mahjong build-dataset)")
+    p.add_argument("out", metavar="OUT", help="Minari datasets root to write into (created)")
+    p.add_argument("--dataset-id", default=DEFAULT_DATASET_ID, metavar="ID", help="Minari dataset id")
+    p.add_argument("--data-format", default="arrow", choices=["arrow", "hdf5"], help="Minari storage")
+    p.add_argument("--author", default="sb3_vlog", help="Minari's author metadata")
+    p.add_argument("--author-email", default=None, metavar="EMAIL", help="Minari's author_email metadata (any contact)")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing Minari dataset of that id under OUT")
+    set_command(p, _run_export_minari)
+
+
+def _run_export_minari(args: argparse.Namespace) -> int:
+    from sb3_vlog.mahjong.minari_export import export_minari, format_export_summary, load_exported
+
+    summary = export_minari(
+        args.dataset,
+        args.out,
+        dataset_id=args.dataset_id,
+        data_format=args.data_format,
+        author=args.author,
+        author_email=args.author_email,
+        overwrite=args.overwrite,
+    )
+    loaded = load_exported(args.out, args.dataset_id)
+    if (loaded.total_episodes, loaded.total_steps) != (summary["episodes"], summary["steps"]):
+        raise ValueError(
+            f"Minari reads {loaded.total_episodes} episodes / {loaded.total_steps} steps back, "
+            f"{summary['episodes']} / {summary['steps']} were written."
+        )
+    print(format_export_summary(summary), end="")
+    print(f"validated: minari.load_dataset reads {loaded.total_episodes} episodes, {loaded.total_steps} steps")
+    return 0
+
+
+SUBCOMMANDS: list[Callable[[Any], None]] = [
+    _add_build_dataset,
+    _add_arena,
+    _add_train,
+    _add_accuracy,
+    _add_verify_dataset,
+    _add_export_minari,
+]
+"""Functions that each add one ``sb3-vlog mahjong`` sub-command; append yours to add more."""
+
+
+def offline_method_names() -> list[str]:
+    """The registered methods that train offline: the value methods (``value_terms``), not on-policy ones."""
+    from sb3_vlog.registry import get_method, method_names
+
+    return [name for name in method_names() if callable(getattr(get_method(name).algo_class, "value_terms", None))]
+
+
+def register(subparsers: Any) -> None:
+    """Add the ``mahjong`` command group to the ``sb3-vlog`` parser."""
+    parser = add_command(
+        subparsers,
+        "mahjong",
+        help="offline Mahjong: datasets from Tenhou logs, training, accuracy, matches",
+        description="Offline Mahjong (the paper's Sec. 5.3): build a dataset from Tenhou logs, check it, export it "
+        "to Minari, train a method on it offline (CQL or behaviour cloning), measure a model's agreement with the "
+        "recorded actions, and play matches between models. Needs the envs extra (pymahjong). "
+        "Run sb3-vlog mahjong SUBCOMMAND --help for each.",
+        examples=[
+            "sb3-vlog mahjong build-dataset logs/ data/tenhou",
+            "sb3-vlog mahjong train --dataset data/tenhou --algo vlog --objective cql --steps 2000000 --out runs/vlog-cql",
+            "sb3-vlog mahjong accuracy runs/vlog-cql/model.zip --dataset data/tenhou",
+            "sb3-vlog mahjong arena runs/vlog-cql/model.zip random --matches 100",
+        ],
+    )
+    sub = parser.add_subparsers(dest="mahjong_command", metavar="SUBCOMMAND", help="the sub-command to run")
+    sub.required = True
+    for add in SUBCOMMANDS:
+        add(sub)

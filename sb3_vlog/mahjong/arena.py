@@ -4,8 +4,10 @@ A *player* is either a callable ``player(obs, mask) -> action`` (``obs`` a dict 
 ``"observation"`` (93, 34) and ``"oracle"`` (18, 34) booleans, ``mask`` the (54,) legal actions)
 or an object with SB3's ``predict(obs, action_masks=mask, deterministic=True)`` (trained sb3_vlog
 models). Players given by name are ``"random"`` (uniform over legal actions) or the path of a
-saved model, loaded by a ``load(path)`` function (``--loader MODULE:FUNCTION`` on the
-command line, :data:`DEFAULT_LOADER` otherwise).
+saved model, loaded by the ``loader`` given: a ``load(path)`` function or ``"module:function"``
+(``--loader MODULE:FUNCTION`` on the command line). The arena knows nothing of how models are
+trained: :func:`sb3_vlog.offline.load_arena_player` loads any saved sb3_vlog model, and
+``sb3-vlog mahjong arena`` passes it when no ``--loader`` is given.
 
 A match is ``hands_per_match`` hands (8, as in the paper); each hand starts from 25000 points,
 the deal passes around the table (seat ``h % 4`` deals hand ``h``), East round then South round,
@@ -46,9 +48,12 @@ from sb3_vlog.mahjong.dataset import EXECUTOR_KEY, ORACLE_KEY
 Policy = Callable[[dict[str, np.ndarray], np.ndarray], int]
 PlayerLoader = Callable[[str], Any]
 
-DEFAULT_LOADER: str | None = "sb3_vlog.offline.models:load_arena_player"
-"""``"module:function"`` used to load a saved model when no loader is given: sb3_vlog's, which loads
-any saved sb3_vlog model (online or offline) on the CPU and plays it greedily over the legal actions."""
+DEFAULT_LOADER: str | PlayerLoader | None = None
+"""The loader used when none is given (``"module:function"`` or a callable). ``None``: a model path
+needs ``loader=...``, e.g. :func:`sb3_vlog.offline.load_arena_player`, which loads any saved sb3_vlog
+model (online or offline) on the CPU and plays it greedily over the legal actions."""
+
+NO_LOADER_HINT = "pass loader=... (e.g. sb3_vlog.offline.load_arena_player) or --loader MODULE:FUNCTION"
 
 
 class RandomPlayer:
@@ -128,7 +133,7 @@ def make_player(spec: Any, loader: str | PlayerLoader | None = None) -> Any:
         raise FileNotFoundError(f"player {name!r}: no such file; a player is 'random' or the path of a saved model.")
     func = resolve_loader(loader)
     if func is None:
-        raise ValueError(f"player {name!r} is a file but no model loader is set; pass --loader MODULE:FUNCTION (loader=...).")
+        raise ValueError(f"player {name!r} is a file but no model loader is set; {NO_LOADER_HINT}.")
     return func(name)
 
 
@@ -399,7 +404,8 @@ def run_arena(
     :param hands_per_match: hands per match
     :param workers: processes; ``None`` uses every core
     :param seed: seed of the walls and of the players' randomness (results do not depend on ``workers``)
-    :param loader: how to load model paths (``"module:function"`` or a callable)
+    :param loader: how to load model paths (``"module:function"`` or a callable, e.g.
+        :func:`sb3_vlog.offline.load_arena_player`; default :data:`DEFAULT_LOADER`)
     :param progress: show a progress bar
     :param torch_threads: torch threads per worker (``None`` leaves torch's default)
     """
@@ -414,7 +420,7 @@ def run_arena(
                     f"player {str(spec)!r}: no such file; a player is 'random' or the path of a saved model."
                 )
             if resolve_loader(loader) is None:
-                raise ValueError(f"player {str(spec)!r} is a file but no model loader is set; pass --loader MODULE:FUNCTION.")
+                raise ValueError(f"player {str(spec)!r} is a file but no model loader is set; {NO_LOADER_HINT}.")
     names = [player_name(p) for p in players]
     if len(set(names)) < len(names):
         names = [f"{n} #{i}" for i, n in enumerate(names)]

@@ -211,8 +211,9 @@ def load_model(
 
 def load_arena_player(path: str | os.PathLike[str], trusted_modules: Iterable[str] = ()) -> GuidedDQNBase:
     """
-    The arena's model loader (``sb3_vlog.mahjong.arena.DEFAULT_LOADER``): a saved model on the
-    CPU, played with ``model.predict(obs, action_masks=mask, deterministic=True)``.
+    A model loader for the arena (``run_arena(..., loader=load_arena_player)``; ``sb3-vlog mahjong
+    arena`` passes it when no ``--loader`` is given): a saved model on the CPU, played with
+    ``model.predict(obs, action_masks=mask, deterministic=True)``.
 
     :param path: the saved zip
     :param trusted_modules: modules outside sb3_vlog the file may name

@@ -55,7 +55,7 @@ def test_class_from_policy_without_offline_config(selfplay: MahjongDataset, smal
 
 
 def test_arena_plays_saved_models(selfplay: MahjongDataset, small: dict, tmp_path: Path) -> None:
-    assert arena.DEFAULT_LOADER == "sb3_vlog.offline.models:load_arena_player"
+    assert arena.DEFAULT_LOADER is None  # the arena knows nothing of the trainer: the loader is given
     paths = []
     for algo in ("vlog", "baseline"):
         model = _trained(algo, selfplay, small, "cql")
@@ -63,12 +63,12 @@ def test_arena_plays_saved_models(selfplay: MahjongDataset, small: dict, tmp_pat
         model.save(tmp_path / f"{algo}.zip")
         paths.append(str(tmp_path / f"{algo}.zip"))
     assert isinstance(load_arena_player(paths[0]), VLOGDQN)
-    result = run_arena(paths, n_matches=2, hands_per_match=1, workers=1, seed=0, progress=False)  # the default loader
+    result = run_arena(paths, n_matches=2, hands_per_match=1, workers=1, seed=0, loader=load_arena_player, progress=False)
     assert result.protocol == "table1" and len(result.matches) == 2
     per = result.per_match()
     # zero-sum table: the two players' (each two seats) payoffs cancel
     np.testing.assert_allclose(per["payoff"].sum(axis=1), 0.0, atol=1e-6)
-    again = run_arena(paths, n_matches=2, hands_per_match=1, workers=1, seed=0, progress=False)
+    again = run_arena(paths, n_matches=2, hands_per_match=1, workers=1, seed=0, loader=load_arena_player, progress=False)
     np.testing.assert_array_equal(per["payoff"], again.per_match()["payoff"])  # greedy models: reproducible
 
 

@@ -200,8 +200,11 @@ def _train_requests(args: argparse.Namespace) -> list[RunRequest]:
         get_method(algo)
     hyperparams = parse_assignments(args.hp)
     env_kwargs = parse_assignments(args.env_kwargs)
+    if args.teacher is not None and not any(Path(p).is_file() for p in (args.teacher, f"{args.teacher}.zip")):
+        raise FileNotFoundError(f"--teacher {args.teacher}: no such model file.")
     single = len(args.algo) * len(seeds) == 1
     requests = []
+    replaced = []
     for algo in args.algo:
         for seed in seeds:
             if single and args.out is not None:
@@ -215,7 +218,9 @@ def _train_requests(args: argparse.Namespace) -> list[RunRequest]:
                         f"{out} already holds a run: pass --overwrite to replace it, --resume {out} to continue it, "
                         "or choose another --out."
                     )
-                _remove_run(out)
+                if not (out / "config.json").is_file():
+                    raise FileExistsError(f"{out} is not empty and holds no run (config.json): refusing to overwrite it.")
+                replaced.append(out)
             requests.append(
                 RunRequest(
                     env_id=args.env,
@@ -232,7 +237,50 @@ def _train_requests(args: argparse.Namespace) -> list[RunRequest]:
                     checkpoint_freq=args.checkpoint_freq,
                 )
             )
+    _check_runs_can_start(args.env, args.algo, env_kwargs, hyperparams, args.teacher, args.hp, args.env_kwargs)
+    for out in replaced:  # only once the new runs are known to start: a typo never costs the old run
+        _remove_run(out)
     return requests
+
+
+def _check_runs_can_start(
+    env_id: str,
+    algos: list[str],
+    env_kwargs: dict,
+    hyperparams: dict,
+    teacher: str | None,
+    hp_given: list[str] | None,
+    env_kwargs_given: list[str] | None,
+) -> None:
+    """
+    Build the env and one model per method (on the CPU, nothing trained) before any run starts or
+    any old run is replaced, so a misspelt env id, ``--env-kwargs`` or ``--hp`` name or value is one
+    line and exit status 2, found once instead of by every run.
+
+    :raises ValueError: naming the flag and the constructor's message
+    """
+    import warnings
+
+    import gymnasium as gym
+
+    from sb3_vlog.experiments.runner import build_model, make_env
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # e.g. SB3's note on the replay buffer's size
+        try:
+            env = make_env(env_id, env_kwargs)
+        except gym.error.Error as err:
+            raise ValueError(f"--env {env_id!r} is not a Gymnasium env id that can be made: {err}") from None
+        except (TypeError, ValueError) as err:
+            raise ValueError(f"--env {env_id!r} with --env-kwargs {env_kwargs_given or []} does not build: {err}") from None
+        try:
+            for algo in algos:
+                try:
+                    build_model(env_id, algo, env, seed=0, hyperparams=hyperparams, teacher=teacher, device="cpu")
+                except (TypeError, ValueError) as err:  # an unknown argument name, a value out of range
+                    raise ValueError(f"--algo {algo} --hp {' '.join(hp_given or [])}: {err}") from None
+        finally:
+            env.close()
 
 
 RUN_FILES = (

@@ -373,7 +373,9 @@ def _friendly(func: Callable[[argparse.Namespace], int]) -> Callable[[argparse.N
             return int(func(args) or 0)
         except _storage_errors() as err:
             where = redact(str(getattr(args, "storage", "")))
-            raise ValueError(f"the storage {where} cannot be used: {redact(one_line(err))}") from err
+            cause = err.__cause__ or err.__context__  # optuna's own message is generic: name the database's
+            detail = one_line(err) if cause is None else f"{one_line(err)} ({one_line(cause)})"
+            raise ValueError(f"the storage {where} cannot be used: {redact(detail)}") from err
 
     return call
 

@@ -251,6 +251,8 @@ class DuelingDecoder(nn.Module):
     :param n_actions: number of discrete actions
     :param net_arch: hidden layer sizes (the paper: ``[hidden, hidden]``)
     :param activation_fn: activation between layers
+    :param n_heads: number of dueling heads (1; QR-DQN: one per quantile, see
+        :class:`~sb3_vlog.qrdqn.policies.QuantileDuelingDecoder`)
     """
 
     def __init__(
@@ -259,6 +261,7 @@ class DuelingDecoder(nn.Module):
         n_actions: int,
         net_arch: list[int],
         activation_fn: type[nn.Module] = nn.ReLU,
+        n_heads: int = 1,
     ) -> None:
         super().__init__()
         layers: list[nn.Module] = []
@@ -267,8 +270,8 @@ class DuelingDecoder(nn.Module):
             layers += [nn.Linear(last, size), activation_fn()]
             last = size
         self.body = nn.Sequential(*layers)
-        self.value = nn.Linear(last, 1)
-        self.advantage = nn.Linear(last, n_actions)
+        self.value = nn.Linear(last, n_heads)
+        self.advantage = nn.Linear(last, n_heads * n_actions)
 
     def forward(self, z: th.Tensor) -> th.Tensor:
         h = self.body(z)

@@ -6,7 +6,8 @@ One gradient step::
     batch             dataset.sample(batch_size, "train", augment)
     loss, terms       objective(model, batch)            # from model.value_terms(...), in model.autocast()
     step              model._gradient_step(loss); model._after_gradient_step(terms)   # VLOG: beta step
-    target            hard copy (tau = 1) every target_update_interval gradient steps
+    target            polyak update with model.tau every target_update_interval gradient steps
+                      (tau = 1, the paper's default, is a hard copy)
 
 A run directory holds::
 
@@ -160,7 +161,7 @@ class OfflineTrainer:
         model._after_gradient_step(out.terms)  # VLOG, Eq. 3: the beta step on the same batch
         model._n_updates += 1
         self.n_steps += 1
-        if model._n_updates % model.target_update_interval == 0:  # hard copy with the paper's tau = 1
+        if model._n_updates % model.target_update_interval == 0:  # polyak with tau (1: the paper's hard copy)
             polyak_update(model.q_net.parameters(), model.q_net_target.parameters(), model.tau)
             polyak_update(model.batch_norm_stats, model.batch_norm_stats_target, 1.0)
         keep = getattr(model, "keep_probability", None)  # Suphx-style: the oracle's keep probability

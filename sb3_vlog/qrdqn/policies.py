@@ -39,12 +39,9 @@ class QuantileDuelingDecoder(DuelingDecoder):
         net_arch: list[int],
         activation_fn: type[nn.Module] = nn.ReLU,
     ) -> None:
-        super().__init__(input_dim, n_actions, net_arch, activation_fn)
+        super().__init__(input_dim, n_actions, net_arch, activation_fn, n_heads=n_quantiles)
         self.n_actions = n_actions
         self.n_quantiles = n_quantiles
-        last = self.advantage.in_features
-        self.value = nn.Linear(last, n_quantiles)
-        self.advantage = nn.Linear(last, n_quantiles * n_actions)
 
     def forward(self, z: th.Tensor) -> th.Tensor:
         """The quantiles, (batch, n_quantiles, n_actions)."""

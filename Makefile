@@ -24,7 +24,7 @@ type: setup
 	$(VENV)/bin/mypy
 
 docs: setup
-	$(VENV)/bin/sphinx-build -W --keep-going -q -b html docs docs/_build/html
+	$(VENV)/bin/sphinx-build -n -W --keep-going -q -b html docs docs/_build/html
 
 pytest: setup
 	$(PY) -m pytest -n 2 -q --durations=15

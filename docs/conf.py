@@ -47,7 +47,7 @@ from intersphinx_inventories import PROJECTS  # noqa: E402
 intersphinx_mapping = {p.key: (p.url, f"_intersphinx/{p.key}.inv") for p in PROJECTS}
 
 # Every cross-reference must resolve (make docs passes -n; this also holds for a plain sphinx-build).
-nitpicky = False
+nitpicky = True
 nitpick_ignore = [
     # pymahjong publishes no API documentation to link to
     ("py:class", "pymahjong.env_pymahjong.MahjongEnv"),
@@ -57,3 +57,44 @@ nitpick_ignore = [
     ("py:class", "stable_baselines3.common.buffers.DictReplayBuffer"),
 ]
 suppress_warnings = ["myst.header"]
+
+
+def _defining_module(module: str, fullname: str) -> str | None:
+    """The module that defines ``module.fullname`` (a class or function re-exported by a package)."""
+    import importlib
+    import inspect
+
+    try:
+        obj = getattr(importlib.import_module(module), fullname.split(".")[0])
+    except (ImportError, AttributeError):
+        return None
+    return obj.__module__ if inspect.isclass(obj) or inspect.isfunction(obj) else None
+
+
+def _add_defining_module_ids(app, doctree) -> None:
+    """Give each object documented under a re-exporting package (``sb3_vlog.VLOGDQN``) the id of its
+    defining module too (``sb3_vlog.vlog.vlog.VLOGDQN``): the source pages of sphinx.ext.viewcode
+    link back to that one."""
+    from sphinx import addnodes
+
+    for signature in doctree.findall(addnodes.desc_signature):
+        module, fullname = signature.get("module"), signature.get("fullname")
+        home = _defining_module(module, fullname) if module and fullname else None
+        if home and home != module and f"{home}.{fullname}" not in signature["ids"]:
+            signature["ids"].append(f"{home}.{fullname}")
+
+
+def _link_source_pages_by_defining_module(app):
+    """viewcode names a module's back-links after the first name one of its objects was documented
+    under, so objects of one module documented under different packages got broken anchors; link
+    every source page back through the defining module's name, which every object has as an id."""
+    modules = getattr(app.env, "_viewcode_modules", {})
+    for name, entry in modules.items():
+        if entry:  # (code, tags, used, refname)
+            modules[name] = (*entry[:3], name)
+    return []
+
+
+def setup(app):
+    app.connect("doctree-read", _add_defining_module_ids)
+    app.connect("html-collect-pages", _link_source_pages_by_defining_module, priority=400)

@@ -40,6 +40,15 @@ class BaselineDQN(GuidedDQNBase):
     def value_terms(
         self, data: OracleReplayBufferSamples, with_target: bool = True, regularizer_scale: float = 1.0
     ) -> ValueTerms:
+        """
+        Q-values of the network's keys (gated by :meth:`_gates`), the double-DQN target of the
+        online and target networks at the next state (masked with its action mask) and no
+        regularizer.
+
+        :param data: a minibatch
+        :param with_target: compute the TD target (offline behaviour cloning needs none)
+        :param regularizer_scale: unused (there is no regularizer)
+        """
         gates = self._gates(data)  # the same gates for x and x' of a sample
         target = None
         if with_target:

@@ -357,7 +357,7 @@ class GuidedDQNBase(DQN):
 
         :param data: a minibatch
         :param with_target: compute the TD target (offline behaviour cloning needs none)
-        :param regularizer_scale: a factor on the regularizer (behaviour cloning divides VLOG's KL by |A|)
+        :param regularizer_scale: a factor on the regularizer (behaviour cloning divides VLOG's KL by ``|A|``)
         """
         raise NotImplementedError
 
@@ -386,6 +386,17 @@ class GuidedDQNBase(DQN):
         """Called after each gradient step with its terms (VLOG steps beta here)."""
 
     def train(self, gradient_steps: int, batch_size: int = 128) -> None:
+        """
+        ``gradient_steps`` gradient steps on minibatches of the replay buffer (SB3 calls it from
+        ``learn``). Each step: :meth:`~sb3_vlog.common.base.GuidedDQNBase.value_terms`, the loss
+        :meth:`~sb3_vlog.common.base.GuidedDQNBase.value_loss` plus the terms' regularizer (for VLOG
+        ``beta * KL``, Eq. 2) under :meth:`~sb3_vlog.common.base.GuidedDQNBase.autocast`, one
+        optimizer step, then ``_after_gradient_step`` (VLOG's beta step, Eq. 3). The means of the
+        losses and of the terms' logs go to ``train/<name>`` and ``last_train_stats``.
+
+        :param gradient_steps: how many gradient steps
+        :param batch_size: the minibatch size
+        """
         self.policy.set_training_mode(True)
         self._update_learning_rate(self._optimizers())
         logs: dict[str, list[th.Tensor]] = {}

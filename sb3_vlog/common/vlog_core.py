@@ -28,6 +28,7 @@ class VLOGMixin:
     device: th.device
 
     def _setup_beta(self) -> None:
+        """Build ``beta_coef``, the :class:`~sb3_vlog.common.latent.AdaptiveBeta` of ``beta_init`` and ``target_kl``."""
         self.beta_coef = AdaptiveBeta(self.beta_init, self.target_kl, learning_rate=self.lr_schedule(1), device=self.device)
 
     def set_parameters(

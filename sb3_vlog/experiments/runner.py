@@ -189,7 +189,7 @@ def run_experiment(
     :param checkpoint_freq: env steps between checkpoints (needs ``out_dir``; default: every
         evaluation interval when ``out_dir`` is given); ``0`` writes none
     :param resume: continue the run in ``out_dir`` from its checkpoint (see
-        :func:`resume_experiment`)
+        :func:`~sb3_vlog.experiments.runner.resume_experiment`)
     :return: the run's summary
     """
     start = time.perf_counter()

@@ -74,7 +74,7 @@ def make_offline_model(
     :param algo: a method name: ``vlog``, ``vlog-no-oracle``, ``baseline``, ``oracle``, ``suphx``, ``opd``
     :param observation_space: the dataset's Dict observation space (``MahjongDataset.observation_space``)
     :param action_space: its Discrete action space
-    :param hyperparams: overrides of :func:`offline_hyperparams`
+    :param hyperparams: overrides of :func:`~sb3_vlog.offline.models.offline_hyperparams`
     :param teacher: the OPD teacher: a trained ``OracleDQN`` or its path (``opd`` only)
     :param seed: seed of the model's initialisation
     :param device: torch device

@@ -99,8 +99,9 @@ class CQLObjective(OfflineObjective):
 
     ``L = mean 0.5 * (Q[a] - y)^2 + regularizer + alpha * mean(logsumexp_a' Q[a'] - Q[a])``
 
-    where ``Q``, ``y`` and the regularizer are the method's (:meth:`value_terms`): for VLOG, Q
-    from posterior samples, the double-DQN target and ``beta * KL``.
+    where ``Q``, ``y`` and the regularizer are the method's
+    (:meth:`~sb3_vlog.common.base.GuidedDQNBase.value_terms`): for VLOG, Q from posterior samples,
+    the double-DQN target and ``beta * KL``.
 
     :param alpha: weight of the CQL term (1, the paper)
     :param logsumexp_over: ``"all"`` takes the logsumexp over all actions, legal or not, as the

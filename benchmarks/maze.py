@@ -70,15 +70,16 @@ def first_solved(timesteps: np.ndarray, rates: np.ndarray, level: float = 0.9) -
     return f"{int(timesteps[hits[0]]):,}" if hits.size else "-"
 
 
-def report(out: Path, max_episode_steps: int) -> None:
-    """Print the table of every maze run below ``out`` and write the figures there."""
-    runs = [r for r in find_runs([out]) if r.env_id == MAZE_ID]
+def report(out: Path, max_episode_steps: int, label_by: str = "algo") -> None:
+    """Print the table of every maze run below ``out`` and write the figures there (groups: see ``find_runs``)."""
+    runs = [r for r in find_runs([out], label_by=label_by) if r.env_id == MAZE_ID]
     by_algo: dict[str, list] = {}
     for run in runs:
-        by_algo.setdefault(run.algo, []).append(run)
+        by_algo.setdefault(run.name, []).append(run)
+    w = max(16, *(len(name) + 2 for name in by_algo))
     print(f"\nmaze runs below {out} (success rate of 10 greedy / 10 epsilon-greedy evaluation episodes):")
     header = (
-        f"{'method':<16}{'seeds':>6}{'env steps reached':>20}{'final greedy':>15}{'final eps-greedy':>18}"
+        f"{'method':<{w}}{'seeds':>6}{'env steps reached':>20}{'final greedy':>15}{'final eps-greedy':>18}"
         f"{'mean greedy':>14}{'goal reached in training':>27}{'wall h/run':>12}"
     )
     print(header)
@@ -96,7 +97,7 @@ def report(out: Path, max_episode_steps: int) -> None:
                 walls.append(json.loads(result.read_text())["wall_time_s"] / 3600)
         wall = f"{np.mean(walls):.2f}" if walls else "running"
         print(
-            f"{algo:<16}{len(algo_runs):>6}{f'{min(steps):,}-{max(steps):,}':>20}{mean_sem(finals):>15}"
+            f"{algo:<{w}}{len(algo_runs):>6}{f'{min(steps):,}-{max(steps):,}':>20}{mean_sem(finals):>15}"
             f"{mean_sem(eps):>18}{mean_sem(means):>14}{f'{reached}/{episodes}':>27}{wall:>12}"
         )
     print("per seed: first evaluation with greedy success >= 0.9 (epsilon-greedy):")
@@ -106,12 +107,12 @@ def report(out: Path, max_episode_steps: int) -> None:
             greedy = first_solved(run.timesteps, run.success_rates) if run.success_rates is not None else "-"
             eps_at = first_solved(run.timesteps, run.eps_success_rates) if run.eps_success_rates is not None else "-"
             cells.append(f"seed {run.seed}: {greedy} ({eps_at})")
-        print(f"  {algo:<16}" + "; ".join(cells))
+        print(f"  {algo:<{w}}" + "; ".join(cells))
     window = 100_000
     print(f"training episodes that reached the goal per {window:,} env steps (reached/ended):")
-    for run in sorted(runs, key=lambda r: (r.algo, r.seed)):
+    for run in sorted(runs, key=lambda r: (r.name, r.seed)):
         windows = goal_rate_by_window(run.run_dir, max_episode_steps, window)
-        print(f"  {run.algo:<16}seed {run.seed}: " + " ".join(f"{g}/{n}" for g, n in windows))
+        print(f"  {run.name:<{w}}seed {run.seed}: " + " ".join(f"{g}/{n}" for g, n in windows))
     written = [
         *plot_learning_curves(runs, out, metric="success"),
         *plot_learning_curves(runs, out, metric="eps_success"),
@@ -136,12 +137,18 @@ def main() -> None:
     parser.add_argument("--threads", type=int, default=1, help="torch threads per run")
     parser.add_argument("--report", action="store_true", help="only print the table and write the figures of --out")
     parser.add_argument("--resume", action="store_true", help="continue the unfinished runs below --out")
+    parser.add_argument(
+        "--label-by",
+        choices=("algo", "dir"),
+        default="algo",
+        help="--report groups runs by method, or by their parent directory below --out (variants of one method)",
+    )
     args = parser.parse_args()
 
     out = Path(args.out)
     started = time.perf_counter()
     if args.report:
-        report(out, args.max_episode_steps)
+        report(out, args.max_episode_steps, args.label_by)
         return
     if args.resume:
         requests = [

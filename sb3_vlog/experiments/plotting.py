@@ -24,6 +24,13 @@ class RunCurve:
     mean_returns: np.ndarray
     success_rates: np.ndarray | None
     eps_success_rates: np.ndarray | None = None
+    label: str | None = None
+    """What figures and tables call the run's group (default: its method)."""
+
+    @property
+    def name(self) -> str:
+        """The run's group in figures and tables: :attr:`label`, else the method."""
+        return self.label if self.label is not None else self.algo
 
     @property
     def model_path(self) -> Path | None:
@@ -34,12 +41,18 @@ class RunCurve:
         return None
 
 
-def find_runs(paths: Iterable[str | Path]) -> list[RunCurve]:
+def find_runs(paths: Iterable[str | Path], label_by: str = "algo") -> list[RunCurve]:
     """
     Every run below ``paths`` (directories holding ``config.json`` and ``evaluations.npz``).
 
-    :raises ValueError: if no run is found
+    :param label_by: how runs are grouped in figures and tables: ``"algo"``, by method; ``"dir"``,
+        by the run directory's parent relative to the path it was found under (e.g. runs
+        ``maze_paper/vlog/seed_0`` and ``maze_eps12/vlog/seed_0`` below one path become two
+        groups, ``maze_paper/vlog`` and ``maze_eps12/vlog``)
+    :raises ValueError: if no run is found, or ``label_by`` is neither
     """
+    if label_by not in ("algo", "dir"):
+        raise ValueError(f"label_by must be 'algo' or 'dir', got {label_by!r}.")
     runs: list[RunCurve] = []
     for root in paths:
         root = Path(root)
@@ -64,6 +77,7 @@ def find_runs(paths: Iterable[str | Path]) -> list[RunCurve]:
                     mean_returns=data["results"].mean(axis=1),
                     success_rates=successes.mean(axis=1) if successes is not None else None,
                     eps_success_rates=eps.mean(axis=1) if eps is not None else None,
+                    label=run_dir.parent.relative_to(root).as_posix() if label_by == "dir" else None,
                 )
             )
     if not runs:
@@ -102,7 +116,7 @@ def plot_learning_curves(
     out.mkdir(parents=True, exist_ok=True)
     by_env: dict[str, dict[str, list[RunCurve]]] = defaultdict(lambda: defaultdict(list))
     for run in runs:
-        by_env[run.env_id][run.algo].append(run)
+        by_env[run.env_id][run.name].append(run)
     written = []
     for env_id, methods in by_env.items():
         scale = 1.0
@@ -217,10 +231,10 @@ def plot_maze_pca(runs: list[RunCurve], out_dir: str | Path) -> list[Path]:
 
     maze_runs: dict[str, RunCurve] = {}
     for run in sorted(runs, key=lambda r: r.seed):
-        if "Maze" in run.env_id and run.model_path is not None and run.algo not in maze_runs:
+        if "Maze" in run.env_id and run.model_path is not None and run.name not in maze_runs:
             if run.algo == "oracle":
                 continue  # it needs the oracle to act: no executor-only latent
-            maze_runs[run.algo] = run
+            maze_runs[run.name] = run
     if not maze_runs:
         raise ValueError("no maze runs with a saved model.zip: the PCA needs trained maze models.")
     block = wall_separated_block(MAZE_CELLS)
@@ -229,9 +243,9 @@ def plot_maze_pca(runs: list[RunCurve], out_dir: str | Path) -> list[Path]:
     fig, axes = plt.subplots(
         1, len(maze_runs), figsize=(4.2 * len(maze_runs) + 1, 3.6), squeeze=False, constrained_layout=True
     )
-    for ax, (algo, run) in zip(axes[0], sorted(maze_runs.items()), strict=True):
+    for ax, (name, run) in zip(axes[0], sorted(maze_runs.items()), strict=True):
         assert run.model_path is not None  # kept above only when it has one
-        model = get_method(algo).algo_class.load(run.model_path, device="cpu")
+        model = get_method(run.algo).algo_class.load(run.model_path, device="cpu")
         z, dist, cells = maze_latents(model, return_cells=True)
         xy = pca_2d(z)
         points = ax.scatter(xy[:, 0], xy[:, 1], c=dist, cmap="viridis", s=4)
@@ -250,7 +264,7 @@ def plot_maze_pca(runs: list[RunCurve], out_dir: str | Path) -> list[Path]:
                 label=f"({cx}, {cy}) {side}, d={distances[cx, cy]}",
             )
         steps = "" if (run.run_dir / "model.zip").is_file() else " (last checkpoint)"
-        ax.set(title=f"{algo} (seed {run.seed}){steps}", xlabel="PC 1", ylabel="PC 2")
+        ax.set(title=f"{name} (seed {run.seed}){steps}", xlabel="PC 1", ylabel="PC 2")
         ax.legend(fontsize=7, loc="best", framealpha=0.8)
     fig.colorbar(points, ax=axes[0].tolist(), label="distance to goal")
     out = Path(out_dir)
@@ -295,8 +309,8 @@ def plot_train_stats(runs: list[RunCurve], out_dir: str | Path, names: tuple[str
         out.mkdir(parents=True, exist_ok=True)
         fig, axes = plt.subplots(1, len(names), figsize=(5.2 * len(names), 3.8), squeeze=False, constrained_layout=True)
         for ax, name in zip(axes[0], names, strict=True):
-            for run, columns in sorted(entries, key=lambda e: (e[0].algo, e[0].seed)):
-                ax.plot(columns["timesteps"], columns[name], label=f"{run.algo} seed {run.seed}")
+            for run, columns in sorted(entries, key=lambda e: (e[0].name, e[0].seed)):
+                ax.plot(columns["timesteps"], columns[name], label=f"{run.name} seed {run.seed}")
             ax.set(xlabel="env steps", ylabel=name, yscale="log", title=f"{env_id}: {name}")
             ax.legend(fontsize=8)
         path = out / f"{env_id.replace('/', '_')}_train_stats.png"

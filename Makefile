@@ -15,9 +15,11 @@ $(STAMP): pyproject.toml
 
 setup: $(STAMP)
 
+# lint: ruff on the code, ruff format on the docs' code blocks at their 88 columns, the import layers
 lint: setup
 	$(VENV)/bin/ruff check .
 	$(VENV)/bin/ruff format --check .
+	$(VENV)/bin/ruff format --check --line-length 88 README.md $$(find docs -name '*.md' -not -path 'docs/_build/*')
 	$(VENV)/bin/lint-imports --no-cache
 
 type: setup

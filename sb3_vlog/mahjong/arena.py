@@ -23,30 +23,34 @@ reported per hand, as the paper's "mean of points change per game".
   discard was ronned).
 
 Every figure is a mean over matches with its standard error (SEM). Matches run on all cores.
+
+This module builds players from their descriptions and runs the matches on a pool of processes;
+what a player is lives in :mod:`sb3_vlog.mahjong.players`, one match in :mod:`sb3_vlog.mahjong.match`
+and the figures and CSV files in :mod:`sb3_vlog.mahjong.arena_stats`, and every name of those
+modules is importable from here too.
 """
 
 from __future__ import annotations
 
-import csv
 import importlib
-import itertools
 import os
 import random
-from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-import MahjongPyWrapper as mp
 import numpy as np
 from tqdm import tqdm
 
 from sb3_vlog.common.deprecation import renamed_attributes
-from sb3_vlog.envs.mahjong_table import SeededMahjongEnv, hand_config, hand_seed
-from sb3_vlog.mahjong.dataset import EXECUTOR_KEY, ORACLE_KEY
-
-Policy = Callable[[dict[str, np.ndarray], np.ndarray], int]
-PlayerLoader = Callable[[str], Any]
+from sb3_vlog.envs.mahjong_table import SeededMahjongEnv, hand_seed
+from sb3_vlog.mahjong.arena_stats import ArenaResult
+from sb3_vlog.mahjong.arena_stats import format_summary as format_summary
+from sb3_vlog.mahjong.arena_stats import mean_sem as mean_sem
+from sb3_vlog.mahjong.arena_stats import write_csv as write_csv
+from sb3_vlog.mahjong.match import MatchResult, play_match, seatings
+from sb3_vlog.mahjong.players import PlayerLoader, RandomPlayer, as_policy, player_name
+from sb3_vlog.mahjong.players import Policy as Policy
 
 DEFAULT_LOADER: str | PlayerLoader | None = None
 """The loader used when none is given (``"module:function"`` or a callable). ``None``: a model path
@@ -54,43 +58,6 @@ needs ``loader=...``, e.g. :func:`sb3_vlog.offline.load_arena_player`, which loa
 model (online or offline) on the CPU and plays it greedily over the legal actions."""
 
 NO_LOADER_HINT = "pass loader=... (e.g. sb3_vlog.offline.load_arena_player) or --loader MODULE:FUNCTION"
-
-
-class RandomPlayer:
-    """
-    Picks uniformly among the legal actions.
-
-    :param seed: seed of its generator (the arena reseeds it for every match)
-    """
-
-    def __init__(self, seed: int | None = None) -> None:
-        self.rng = np.random.default_rng(seed)
-
-    def reseed(self, seed: int) -> None:
-        self.rng = np.random.default_rng(seed)
-
-    def __call__(self, obs: dict[str, np.ndarray], mask: np.ndarray) -> int:
-        return int(self.rng.choice(np.flatnonzero(mask)))
-
-
-def as_policy(player: Any) -> Policy:
-    """
-    The ``(obs, mask) -> action`` function of a player.
-
-    :param player: an object with ``predict`` (SB3 style) or a callable
-    :raises TypeError: for anything else
-    """
-    predict = getattr(player, "predict", None)
-    if callable(predict):
-
-        def act(obs: dict[str, np.ndarray], mask: np.ndarray) -> int:
-            action, _ = predict(obs, action_masks=mask, deterministic=True)
-            return int(np.asarray(action).reshape(-1)[0])
-
-        return act
-    if callable(player):
-        return player
-    raise TypeError(f"a player must be callable (obs, mask) -> action or have .predict(...), got {type(player).__name__}.")
 
 
 def resolve_loader(loader: str | PlayerLoader | None) -> PlayerLoader | None:
@@ -135,96 +102,6 @@ def make_player(spec: Any, loader: str | PlayerLoader | None = None) -> Any:
     if func is None:
         raise ValueError(f"player {name!r} is a file but no model loader is set; {NO_LOADER_HINT}.")
     return func(name)
-
-
-def player_name(spec: Any) -> str:
-    """A short display name of a player description."""
-    if isinstance(spec, (str, os.PathLike)):
-        return str(spec)
-    return str(getattr(spec, "__name__", type(spec).__name__))
-
-
-def seatings(n_players: int) -> list[tuple[int, ...]]:
-    """
-    The seat rotations: for 2 players the six placements of two A (0) and two B (1); for 4 the 24
-    orders. ``seatings(n)[m % len]`` gives, per seat, the player index of match ``m``.
-    """
-    if n_players == 2:
-        return sorted(set(itertools.permutations((0, 0, 1, 1))))
-    if n_players == 4:
-        return list(itertools.permutations(range(4)))
-    raise ValueError(f"the arena needs 2 or 4 players, got {n_players}.")
-
-
-@dataclass
-class MatchResult:
-    """
-    One match.
-
-    :param match: its number
-    :param seating: player index per seat
-    :param payoffs: point change per hand and seat, ``(hands, 4)``
-    :param wins: whether each seat won each hand, ``(hands, 4)``
-    :param deal_ins: whether each seat dealt into a ron, ``(hands, 4)``
-    """
-
-    match: int
-    seating: tuple[int, ...]
-    payoffs: np.ndarray
-    wins: np.ndarray
-    deal_ins: np.ndarray
-
-    @property
-    def winner_seat(self) -> int:
-        """The seat with the highest total (lowest seat on ties)."""
-        return int(np.argmax(self.payoffs.sum(axis=0)))
-
-
-def play_match(
-    players: Sequence[Any], seed: int, hands: int = 8, env: SeededMahjongEnv | None = None
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """
-    Play one match with a player per seat.
-
-    :param players: four players (callables or objects with ``predict``), by seat
-    :param seed: seed of the walls
-    :param hands: number of hands
-    :param env: the env to use (a new one when ``None``)
-    :return: payoffs, hand wins and deal-ins, each ``(hands, 4)``
-    :raises ValueError: when a policy returns an illegal action
-    """
-    if len(players) != 4:
-        raise ValueError(f"a match needs 4 seats, got {len(players)} players.")
-    policies = [as_policy(p) for p in players]
-    env = SeededMahjongEnv() if env is None else env
-    payoffs = np.zeros((hands, 4))
-    wins = np.zeros((hands, 4), dtype=bool)
-    deal_ins = np.zeros((hands, 4), dtype=bool)
-    for h in range(hands):
-        oya, wind = hand_config(h)
-        env.reset(seed=hand_seed(seed, h), oya=oya, game_wind=wind)
-        while not env.is_over():
-            seat = env.get_curr_player_id()
-            mask = env.get_valid_actions(nhot=True)
-            legal = np.flatnonzero(mask)
-            if legal.shape[0] == 1:
-                action = int(legal[0])
-            else:
-                executor, oracle = env.full_observation(seat)
-                action = int(policies[seat]({EXECUTOR_KEY: executor, ORACLE_KEY: oracle}, mask))
-                if not 0 <= action < mask.shape[0] or not mask[action]:
-                    raise ValueError(
-                        f"the player in seat {seat} chose action {action}, not legal here (legal: {legal.tolist()})."
-                    )
-            env.step(seat, action)
-        payoffs[h] = env.get_payoffs()
-        result = env.t.get_result()
-        for s in result.winner:
-            wins[h, int(s)] = True
-        if result.result_type == mp.ResultType.RonAgari:
-            for s in result.loser:
-                deal_ins[h, int(s)] = True
-    return payoffs, wins, deal_ins
 
 
 # --- workers -------------------------------------------------------------------------------------
@@ -280,110 +157,6 @@ def _run_match(task: tuple[int, int, int]) -> MatchResult:
             reseed(hand_seed(match_seed, 1000 + i))
     payoffs, wins, deal_ins = play_match([policies[i] for i in seating], match_seed, hands, env=_WORKER["env"])
     return MatchResult(match, tuple(seating), payoffs, wins, deal_ins)
-
-
-# --- results --------------------------------------------------------------------------------------
-
-
-def mean_sem(values: np.ndarray) -> tuple[float, float]:
-    """Mean and standard error of the mean (0 for a single value)."""
-    values = np.asarray(values, dtype=np.float64)
-    if values.size == 0:
-        return float("nan"), float("nan")
-    sem = float(values.std(ddof=1) / np.sqrt(values.size)) if values.size > 1 else 0.0
-    return float(values.mean()), sem
-
-
-@dataclass
-class ArenaResult:
-    """
-    All matches of an arena run.
-
-    :param players: display names, by player index
-    :param protocol: ``"table1"`` (2 players) or ``"table2"`` (4 players)
-    :param hands_per_match: hands per match
-    :param matches: the matches, in order
-    """
-
-    players: list[str]
-    protocol: str
-    hands_per_match: int
-    matches: list[MatchResult] = field(default_factory=list)
-
-    def per_match(self) -> dict[str, np.ndarray]:
-        """
-        Per match and player: ``payoff`` (summed over the player's seats, per hand), ``match_win``,
-        ``hand_win_rate`` and ``deal_in_rate`` (averaged over its seats and the hands); ``(matches, players)``.
-        """
-        n = len(self.players)
-        out = {k: np.zeros((len(self.matches), n)) for k in ("payoff", "match_win", "hand_win_rate", "deal_in_rate")}
-        for m, r in enumerate(self.matches):
-            seating = np.asarray(r.seating)
-            for i in range(n):
-                seats = seating == i
-                out["payoff"][m, i] = r.payoffs[:, seats].sum() / self.hands_per_match
-                out["match_win"][m, i] = float(seating[r.winner_seat] == i)
-                out["hand_win_rate"][m, i] = r.wins[:, seats].mean()
-                out["deal_in_rate"][m, i] = r.deal_ins[:, seats].mean()
-        return out
-
-    def summary_rows(self) -> list[dict[str, Any]]:
-        """One row per player: every figure as mean and SEM over matches (rates in percent)."""
-        per = self.per_match()
-        rows = []
-        for i, name in enumerate(self.players):
-            role = ("tested", "reference")[i] if self.protocol == "table1" else "player"
-            row: dict[str, Any] = {"player": name, "role": role, "seats": 2 if self.protocol == "table1" else 1}
-            for key, scale in (("payoff", 1.0), ("match_win", 100.0), ("hand_win_rate", 100.0), ("deal_in_rate", 100.0)):
-                mean, sem = mean_sem(per[key][:, i] * scale)
-                name_out = key + "_pct" if scale != 1.0 else key
-                row[name_out] = mean
-                row[name_out + "_sem"] = sem
-            row["matches"] = len(self.matches)
-            rows.append(row)
-        return rows
-
-
-def format_summary(result: ArenaResult) -> str:
-    """A table of the summary, ``mean ± SEM``."""
-    head = (
-        f"protocol {result.protocol} ({'2 tested + 2 reference seats' if result.protocol == 'table1' else '4 players'}), "
-        f"{len(result.matches)} matches of {result.hands_per_match} hands; payoff = points per hand"
-        + (" (the two seats summed)" if result.protocol == "table1" else "")
-    )
-    lines = [head, f"{'player':<30} {'role':<9} {'payoff':>16} {'match win %':>14} {'hand win %':>14} {'deal-in %':>14}"]
-    for row in result.summary_rows():
-        lines.append(
-            f"{row['player'][-30:]:<30} {row['role']:<9} {row['payoff']:>9.1f} ± {row['payoff_sem']:<5.1f}"
-            f" {row['match_win_pct']:>6.1f} ± {row['match_win_pct_sem']:<5.1f}"
-            f" {row['hand_win_rate_pct']:>6.2f} ± {row['hand_win_rate_pct_sem']:<5.2f}"
-            f" {row['deal_in_rate_pct']:>6.2f} ± {row['deal_in_rate_pct_sem']:<5.2f}"
-        )
-    return "\n".join(lines)
-
-
-def write_csv(result: ArenaResult, path: str | os.PathLike[str]) -> list[Path]:
-    """
-    Write the summary to ``path`` and the per-match figures to ``<stem>_matches.csv`` beside it.
-
-    :return: the two paths
-    """
-    summary_path = Path(path)
-    summary_path.parent.mkdir(parents=True, exist_ok=True)
-    rows = result.summary_rows()
-    with open(summary_path, "w", newline="") as f:
-        dict_writer = csv.DictWriter(f, fieldnames=list(rows[0].keys()))
-        dict_writer.writeheader()
-        dict_writer.writerows(rows)
-    matches_path = summary_path.with_name(summary_path.stem + "_matches.csv")
-    per = result.per_match()
-    with open(matches_path, "w", newline="") as f:
-        writer = csv.writer(f)
-        writer.writerow(["match", "seating", "player", *per.keys()])
-        for m, r in enumerate(result.matches):
-            for i, name in enumerate(result.players):
-                writer.writerow([r.match, "".join(map(str, r.seating)), name, *(per[k][m, i] for k in per)])
-    return [summary_path, matches_path]
 
 
 def run_arena(

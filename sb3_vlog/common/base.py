@@ -79,7 +79,8 @@ class GuidedDQNBase(DQN):
     :param env: the environment to learn from: its observation space is a Dict of executor
         keys and oracle keys (see ``oracle_keys``)
     :param learning_rate: learning rate of Adam (1e-4), constant or a schedule of the remaining progress
-    :param buffer_size: size of the replay buffer (the paper's replay holds the whole run)
+    :param buffer_size: size of the replay buffer (1,000,000, as SB3's DQN); the paper's replay holds the whole
+        run: pass the training budget, as :func:`~sb3_vlog.experiments.runner.run_experiment` does
     :param learning_starts: env steps of uniformly random actions before learning starts (50,000)
     :param batch_size: minibatch size of each gradient step (128)
     :param tau: soft-update coefficient of the target network (1 = the paper's hard copy)

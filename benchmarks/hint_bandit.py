@@ -28,6 +28,7 @@ import numpy as np
 
 from sb3_vlog.experiments.parallel import RunRequest, run_many
 from sb3_vlog.experiments.plotting import find_runs, plot_learning_curves
+from sb3_vlog.registry import get_method
 
 ENV_ID = "sb3_vlog/OracleHintBandit-v0"
 SETTINGS = {
@@ -39,6 +40,18 @@ SETTINGS = {
     "policy_kwargs": {"hidden_size": 64},
 }
 """A small network that learns from every step (the paper's maze/MinAtar settings are for millions of steps)."""
+
+ON_POLICY_SETTINGS = {
+    "n_steps": 256,
+    "batch_size": 64,
+    "learning_rate": 1e-3,
+}
+"""For the methods without a replay buffer (AsymmetricPPO): rollouts of 256 steps, 10 epochs each (SB3's default)."""
+
+
+def settings_of(algo: str) -> dict:
+    """The benchmark's hyperparameters of ``algo``: the replay settings, or the on-policy ones."""
+    return dict(SETTINGS) if get_method(algo).replay_buffer else dict(ON_POLICY_SETTINGS)
 
 
 def mean_sem(values: list[float]) -> tuple[float, float]:
@@ -73,7 +86,7 @@ def main() -> None:
                     seed,
                     args.steps,
                     str(run_dir),
-                    hyperparams=SETTINGS,
+                    hyperparams=settings_of(algo),
                     eval_freq=max(1, args.steps // 10),
                     n_eval_episodes=args.eval_episodes,
                     checkpoint_freq=0,

@@ -81,3 +81,23 @@ def test_shortest_path_moves_lead_from_the_start_to_the_goal_in_62_steps() -> No
         steps += 1
     assert steps == 62
     assert good.any(axis=2).sum() == MAZE_CELLS.size - 1  # every cell but the goal has a move closer
+
+
+def test_hint_bandit_runs_an_on_policy_method_with_its_own_settings(tmp_path: Path) -> None:
+    from importlib.util import module_from_spec, spec_from_file_location
+
+    spec = spec_from_file_location("hint_bandit", ROOT / "benchmarks" / "hint_bandit.py")
+    assert spec is not None and spec.loader is not None
+    module = module_from_spec(spec)
+    spec.loader.exec_module(module)
+    assert module.settings_of("asym-ppo") == module.ON_POLICY_SETTINGS
+    assert module.settings_of("vlog") == module.SETTINGS
+    args = ["--seeds", "1", "--steps", "256", "--algos", "asym-ppo", "--eval-episodes", "10", "--out", str(tmp_path)]
+    out = subprocess.run(
+        [sys.executable, str(ROOT / "benchmarks" / "hint_bandit.py"), *args],
+        capture_output=True,
+        text=True,
+        check=True,
+        timeout=600,
+    ).stdout
+    assert re.search(r"^asym-ppo\s+[0-9.]+ ± [0-9.]+\s", out, re.MULTILINE), out

@@ -36,7 +36,7 @@ def box(ax: Axes, x: float, y: float, w: float, h: float, text: str, color: str)
             (x - w / 2, y - h / 2), w, h, boxstyle="round,pad=0.02,rounding_size=0.08", fc=color, ec="#333333", lw=1.2
         )
     )
-    ax.text(x, y, text, ha="center", va="center", fontsize=10)
+    ax.text(x, y, text, ha="center", va="center", fontsize=9)
     return x - w / 2, x + w / 2, y - h / 2, y + h / 2
 
 
@@ -53,10 +53,10 @@ def arrow(ax: Axes, start: tuple[float, float], end: tuple[float, float], text: 
 
 def render(out: Path) -> Path:
     fig, (train, act) = plt.subplots(
-        2, 1, figsize=(9.0, 6.4), gridspec_kw={"height_ratios": [3.2, 1.3]}, constrained_layout=True
+        2, 1, figsize=(7.8, 5.6), gridspec_kw={"height_ratios": [3.2, 1.3]}, constrained_layout=True
     )
     for ax, title in ((train, "training"), (act, "acting (predict): the oracle is never read")):
-        ax.set_xlim(0, 10.2)
+        ax.set_xlim(0, 10.25)
         ax.set_axis_off()
         ax.set_title(title, fontsize=11, loc="left")
     train.set_ylim(0, 3.4)
@@ -70,8 +70,8 @@ def render(out: Path) -> Path:
     box(train, 5.4, 2.8, 2.0, 0.6, r"p(z | x)" "\n" r"$\mu_p, \sigma_p$", PRIOR)
     box(train, 5.4, 0.8, 2.0, 0.6, r"q(z | x̂)" "\n" r"$\mu_q, \sigma_q$", POSTERIOR)
     box(train, 5.4, 1.8, 1.7, 0.45, "KL(q ‖ p) · β", LOSS)
-    box(train, 7.85, 0.8, 1.7, 0.6, "dueling decoder\nQ = V + A - mean A", SHARED)
-    box(train, 9.55, 0.8, 1.2, 0.6, "½ (Q[a] - y)²", LOSS)
+    box(train, 7.95, 0.8, 1.9, 0.6, "dueling decoder\nQ = V + A - mean(A)", SHARED)
+    box(train, 9.65, 0.8, 1.1, 0.6, "½(Q[a] - y)²", LOSS)
     arrow(train, (1.65, 2.8), (2.05, 2.8))
     arrow(train, (1.65, 0.8), (2.05, 0.8))
     arrow(train, (3.95, 2.8), (4.4, 2.8))
@@ -79,7 +79,7 @@ def render(out: Path) -> Path:
     arrow(train, (5.4, 2.5), (5.4, 2.03))
     arrow(train, (5.4, 1.1), (5.4, 1.57))
     arrow(train, (6.4, 0.8), (7.0, 0.8), "z ~ q")
-    arrow(train, (8.7, 0.8), (8.95, 0.8))
+    arrow(train, (8.9, 0.8), (9.1, 0.8))
     train.text(
         7.2,
         2.65,
@@ -94,9 +94,9 @@ def render(out: Path) -> Path:
     box(act, 0.9, 0.55, 1.5, 0.5, "x (executor)", INPUT)
     box(act, 3.0, 0.55, 1.9, 0.5, "prior encoder", PRIOR)
     box(act, 5.4, 0.55, 2.0, 0.5, r"z = $\mu_p$ (or z ~ p)", PRIOR)
-    box(act, 7.85, 0.55, 1.7, 0.5, "dueling decoder", SHARED)
-    box(act, 9.55, 0.55, 1.2, 0.5, "argmax Q", INPUT)
-    for a, b in ((1.65, 2.05), (3.95, 4.4), (6.4, 7.0), (8.7, 8.95)):
+    box(act, 7.95, 0.55, 1.9, 0.5, "dueling decoder", SHARED)
+    box(act, 9.65, 0.55, 1.1, 0.5, "argmax Q", INPUT)
+    for a, b in ((1.65, 2.05), (3.95, 4.4), (6.4, 7.0), (8.9, 9.1)):
         arrow(act, (a, 0.55), (b, 0.55))
     path = out / "vlog_architecture.svg"
     fig.savefig(path)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib
 import warnings
 from collections.abc import Callable, Mapping
 from typing import Any
@@ -37,3 +38,28 @@ def renamed_attributes(module: str, renames: Mapping[str, str], namespace: Mappi
         raise AttributeError(f"module {module!r} has no attribute {name!r}")
 
     return __getattr__
+
+
+def moved_module(old: str, new: str, namespace: Mapping[str, Any]) -> tuple[Callable[[str], Any], Callable[[], list[str]]]:
+    """
+    Make module ``old`` a shim of module ``new``: warn now, then serve every name of ``new``.
+
+    Use at the top level of the old module as
+    ``__getattr__, __dir__ = moved_module(__name__, "sb3_vlog.new.place", globals())``. ``new`` is
+    imported by name when a name is first asked for, so the shim adds no import that import-linter
+    would see (a lower layer may keep a shim of a module above it).
+
+    :param old: the old module's ``__name__``
+    :param new: the module that now holds the names
+    :param namespace: the old module's ``globals()``
+    :return: the module-level ``__getattr__`` and ``__dir__`` of the shim
+    """
+    warn_renamed(old, new, stacklevel=4)  # the warning points at the import of the old module
+
+    def __getattr__(name: str) -> Any:
+        return getattr(importlib.import_module(new), name)
+
+    def __dir__() -> list[str]:
+        return sorted(set(namespace) | set(dir(importlib.import_module(new))))
+
+    return __getattr__, __dir__

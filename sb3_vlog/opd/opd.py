@@ -4,19 +4,19 @@ from __future__ import annotations
 
 import copy
 import os
-from typing import Any
+from typing import Any, ClassVar
 
 import torch as th
 from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.type_aliases import GymEnv, Schedule
 
 from sb3_vlog.baseline.baseline import BaselineDQN
-from sb3_vlog.baseline.policies import BaselinePolicy
 from sb3_vlog.common.base import ValueTerms
 from sb3_vlog.common.buffers import OracleReplayBufferSamples
 from sb3_vlog.common.guards import check_range
 from sb3_vlog.common.oracle import DEFAULT_ORACLE_KEYS
-from sb3_vlog.common.policies import DeterministicQNetwork
+from sb3_vlog.common.policies import DeterministicQNetwork, DeterministicQPolicy
+from sb3_vlog.opd.policies import OPDPolicy
 from sb3_vlog.oracle_dqn import OracleDQN
 
 TeacherLike = OracleDQN | str | os.PathLike
@@ -77,9 +77,16 @@ class OPDDQN(BaselineDQN):
     :param _init_setup_model: whether to build the networks at the creation of the instance
     """
 
+    policy_aliases: ClassVar[dict[str, type[DeterministicQPolicy]]] = {"MultiInputPolicy": OPDPolicy}  # type: ignore[assignment]
+
+    @classmethod
+    def _expected_policy_module(cls) -> str | None:
+        # Files saved before sb3_vlog stored the saving class name the policy's module of then.
+        return "sb3_vlog.baseline.policies"
+
     def __init__(
         self,
-        policy: str | type[BaselinePolicy],
+        policy: str | type[OPDPolicy],
         env: GymEnv | str,
         teacher: TeacherLike | None = None,
         mu: float = 10.0,

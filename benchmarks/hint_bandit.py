@@ -14,8 +14,8 @@ prints a table (mean ± SEM over seeds) and writes the success curves as a PNG.
     python benchmarks/hint_bandit.py --seeds 3 --steps 1000
 
 None of the paper's own tasks (maze, noisy MinAtar, Mahjong) shows VLOG's effect in 15 minutes on
-a 2-core CPU: the maze needs about a million env steps before either method reaches the goal
-reliably (see docs/results.md for the runs at the paper's budget).
+a 2-core CPU: on the maze VLOG needs about 320,000 env steps and the Baseline about 660,000 before
+they reach the goal reliably (see docs/results.md for the runs at the paper's budget).
 """
 
 from __future__ import annotations

@@ -240,10 +240,12 @@ def plot_maze_pca(runs: list[RunCurve], out_dir: str | Path) -> list[Path]:
     block = wall_separated_block(MAZE_CELLS)
     distances = goal_distances(MAZE_CELLS, GOAL)
     markers = ["^", "v", "s", "D"]
-    fig, axes = plt.subplots(
-        1, len(maze_runs), figsize=(4.2 * len(maze_runs) + 1, 3.6), squeeze=False, constrained_layout=True
-    )
-    for ax, (name, run) in zip(axes[0], sorted(maze_runs.items()), strict=True):
+    ncols = min(2, len(maze_runs))  # two panels a row keep the labels legible at page width
+    nrows = -(-len(maze_runs) // ncols)
+    fig, axes = plt.subplots(nrows, ncols, figsize=(4.6 * ncols + 1, 3.9 * nrows), squeeze=False, constrained_layout=True)
+    for ax in axes.flat[len(maze_runs) :]:
+        ax.set_axis_off()
+    for ax, (name, run) in zip(axes.flat, sorted(maze_runs.items()), strict=False):
         assert run.model_path is not None  # kept above only when it has one
         model = get_method(run.algo).algo_class.load(run.model_path, device="cpu")
         z, dist, cells = maze_latents(model, return_cells=True)
@@ -264,9 +266,10 @@ def plot_maze_pca(runs: list[RunCurve], out_dir: str | Path) -> list[Path]:
                 label=f"({cx}, {cy}) {side}, d={distances[cx, cy]}",
             )
         steps = "" if (run.run_dir / "model.zip").is_file() else " (last checkpoint)"
-        ax.set(title=f"{name} (seed {run.seed}){steps}", xlabel="PC 1", ylabel="PC 2")
-        ax.legend(fontsize=7, loc="best", framealpha=0.8)
-    fig.colorbar(points, ax=axes[0].tolist(), label="distance to goal")
+        ax.set_title(f"{name} (seed {run.seed}){steps}", fontsize=10)
+        ax.set(xlabel="PC 1", ylabel="PC 2")
+        ax.legend(fontsize=8, loc="best", framealpha=0.8)
+    fig.colorbar(points, ax=axes.ravel().tolist(), label="distance to goal")
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     path = out / "maze_latent_pca.png"

@@ -22,10 +22,11 @@ class BaselineDQN(GuidedDQNBase):
     Its :meth:`value_terms` is also the update rule of the Oracle, Suphx-style and OPD-style methods,
     which change only what the network reads (:meth:`_gates`) or add a regularizer (OPD).
 
+    Its constructor arguments, with the paper's defaults, are those of
+    :class:`~sb3_vlog.common.base.GuidedDQNBase` (the signature above lists them all).
+
     :param policy: ``"MultiInputPolicy"`` or a policy class
     :param env: the environment (Dict observations: executor keys + ``oracle_keys``)
-    :param kwargs: the DQN hyperparameters with the paper's defaults, see
-        :class:`~sb3_vlog.common.base.GuidedDQNBase`
     """
 
     policy_aliases: ClassVar[dict[str, type[DeterministicQPolicy]]] = {"MultiInputPolicy": BaselinePolicy}  # type: ignore[assignment]

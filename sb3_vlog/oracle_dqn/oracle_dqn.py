@@ -16,10 +16,11 @@ class OracleDQN(BaselineDQN):
     by (Fig. 3B) and the teacher of :class:`~sb3_vlog.OPDDQN`. Its ``predict`` needs the oracle
     keys and raises a ``ValueError`` naming them when they are missing.
 
+    Its constructor arguments, with the paper's defaults, are those of
+    :class:`~sb3_vlog.common.base.GuidedDQNBase` (the signature above lists them all).
+
     :param policy: ``"MultiInputPolicy"`` or a policy class
     :param env: the environment (Dict observations: executor keys + ``oracle_keys``)
-    :param kwargs: the DQN hyperparameters with the paper's defaults, see
-        :class:`~sb3_vlog.common.base.GuidedDQNBase`
     """
 
     policy_aliases: ClassVar[dict[str, type[DeterministicQPolicy]]] = {"MultiInputPolicy": OraclePolicy}  # type: ignore[assignment]

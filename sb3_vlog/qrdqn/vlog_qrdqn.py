@@ -64,8 +64,9 @@ class VLOGQRDQN(VLOGDQN):
     :param env: the environment (Dict observations: executor keys + ``oracle_keys``)
     :param beta_init: initial KL coefficient beta (1e-5)
     :param target_kl: the KL target of the adaptive beta (50); ``None`` keeps beta fixed
-    :param kwargs: the DQN hyperparameters with the paper's defaults, see
-        :class:`~sb3_vlog.common.base.GuidedDQNBase`
+
+    The other constructor arguments, with the paper's defaults, are those of
+    :class:`~sb3_vlog.VLOGDQN` (the signature above lists them all).
     """
 
     policy_aliases: ClassVar[dict[str, type[VLOGQRPolicy]]] = {"MultiInputPolicy": MultiInputPolicy}  # type: ignore[assignment]

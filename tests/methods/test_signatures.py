@@ -1,6 +1,7 @@
 """Every value method shows its real constructor arguments (no ``**kwargs``) and passes them on."""
 
 import inspect
+import re
 
 import pytest
 
@@ -56,3 +57,10 @@ def test_arguments_reach_the_model(cls: type) -> None:
     assert (model.gamma, model.train_freq.frequency, model.target_update_interval) == (0.9, 2, 11)
     assert (model.exploration_final_eps, model.max_grad_norm, model.seed) == (0.05, 1.5, 3)
     assert model.replay_buffer.buffer_size == 123
+
+
+@pytest.mark.parametrize("cls", METHODS, ids=lambda c: c.__name__)
+def test_no_documented_argument_is_missing_from_the_signature(cls: type) -> None:
+    params = set(inspect.signature(cls.__init__).parameters)
+    documented = set(re.findall(r":param (\w+):", inspect.getdoc(cls) or ""))
+    assert documented <= params, f"{cls.__name__} documents {sorted(documented - params)}, which it does not take"

@@ -48,36 +48,16 @@ from sb3_vlog.common.save_util import (
 from sb3_vlog.common.td import double_dqn_target
 
 SelfGuidedDQNBase = TypeVar("SelfGuidedDQNBase", bound="GuidedDQNBase")
+_T = TypeVar("_T")
 
 MASK_AWARE_BUFFERS: tuple[type[ReplayBuffer], ...] = (MaskedDictReplayBuffer, CompactDictReplayBuffer)
 """Replay buffers that store the next state's action mask (``store_action_masks`` keyword)."""
 
 
-class ValueTerms(NamedTuple):
-    """
-    What one method contributes to a gradient step on a minibatch.
+PLACEHOLDER = "    {hyperparameters}\n"
+"""The docstring line that :func:`document_hyperparameters` fills."""
 
-    :param q_values: Q(., a) for every action, (batch, n_actions), with gradient (a distributional
-        method: its value distribution, e.g. QR-DQN's quantiles, (batch, n_quantiles, n_actions))
-    :param target: the TD target y, (batch, 1), without gradient (None when not asked for;
-        QR-DQN: the target quantiles, (batch, n_quantiles))
-    :param regularizer: a scalar added to the loss (VLOG: beta * KL; OPD: mu * distillation; else 0)
-    :param logs: scalar tensors to log under ``train/<name>``
-    """
-
-    q_values: th.Tensor
-    target: th.Tensor | None
-    regularizer: th.Tensor
-    logs: dict[str, th.Tensor]
-
-
-class GuidedDQNBase(DQN):
-    """
-    Base of sb3_vlog's DQN-family algorithms, with the VLOG paper's defaults (App. B).
-
-    :param policy: the policy model to use (``"MultiInputPolicy"`` or a policy class)
-    :param env: the environment to learn from: its observation space is a Dict of executor
-        keys and oracle keys (see ``oracle_keys``)
+HYPERPARAMETER_DOCS = """\
     :param learning_rate: learning rate of Adam (1e-4), constant or a schedule of the remaining progress
     :param buffer_size: size of the replay buffer (1,000,000, as SB3's DQN); the paper's replay holds the whole
         run: pass the training budget, as :func:`~sb3_vlog.experiments.runner.run_experiment` does
@@ -114,6 +94,50 @@ class GuidedDQNBase(DQN):
     :param verbose: verbosity level: 0 none, 1 info, 2 debug
     :param seed: seed for the pseudo random generators
     :param device: device (cpu, cuda, ...); ``"auto"`` uses the GPU if there is one
+"""
+"""The ``:param:`` lines of the DQN hyperparameters every value method takes (4-space indented)."""
+
+
+def document_hyperparameters(cls: type[_T]) -> type[_T]:
+    """
+    Fill the ``{hyperparameters}`` line of ``cls``'s docstring with :data:`HYPERPARAMETER_DOCS`,
+    so that each algorithm with an explicit signature documents the shared arguments once.
+    """
+    if cls.__doc__ is None:  # python -OO strips docstrings
+        return cls
+    if PLACEHOLDER not in cls.__doc__:
+        raise ValueError(f"{cls.__name__}'s docstring has no {PLACEHOLDER.strip()!r} line to fill.")
+    cls.__doc__ = cls.__doc__.replace(PLACEHOLDER, HYPERPARAMETER_DOCS)
+    return cls
+
+
+class ValueTerms(NamedTuple):
+    """
+    What one method contributes to a gradient step on a minibatch.
+
+    :param q_values: Q(., a) for every action, (batch, n_actions), with gradient (a distributional
+        method: its value distribution, e.g. QR-DQN's quantiles, (batch, n_quantiles, n_actions))
+    :param target: the TD target y, (batch, 1), without gradient (None when not asked for;
+        QR-DQN: the target quantiles, (batch, n_quantiles))
+    :param regularizer: a scalar added to the loss (VLOG: beta * KL; OPD: mu * distillation; else 0)
+    :param logs: scalar tensors to log under ``train/<name>``
+    """
+
+    q_values: th.Tensor
+    target: th.Tensor | None
+    regularizer: th.Tensor
+    logs: dict[str, th.Tensor]
+
+
+@document_hyperparameters
+class GuidedDQNBase(DQN):
+    """
+    Base of sb3_vlog's DQN-family algorithms, with the VLOG paper's defaults (App. B).
+
+    :param policy: the policy model to use (``"MultiInputPolicy"`` or a policy class)
+    :param env: the environment to learn from: its observation space is a Dict of executor
+        keys and oracle keys (see ``oracle_keys``)
+    {hyperparameters}
     :param _init_setup_model: whether or not to build the network at the creation of the instance
     """
 
@@ -487,8 +511,13 @@ class GuidedDQNBase(DQN):
     def _excluded_save_params(self) -> list[str]:
         return [*super()._excluded_save_params(), "_last_action_masks", "split", "_run_precision"]
 
+    legacy_policy_module: ClassVar[str | None] = None
+    """The module of the default policy in files saved before sb3_vlog stored the saving class, when it moved since."""
+
     @classmethod
     def _expected_policy_module(cls) -> str | None:
+        if cls.legacy_policy_module is not None:
+            return cls.legacy_policy_module
         policy = cls.policy_aliases.get("MultiInputPolicy")
         return policy.__module__ if policy is not None else None
 

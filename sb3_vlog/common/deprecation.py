@@ -23,19 +23,24 @@ def renamed_attributes(module: str, renames: Mapping[str, str], namespace: Mappi
     """
     A module-level ``__getattr__`` that serves each old name of ``renames`` with a warning.
 
-    Use as ``__getattr__ = renamed_attributes(__name__, {"Old": "New"}, globals())``.
+    Use as ``__getattr__ = renamed_attributes(__name__, {"Old": "New"}, globals())``. A new name
+    of the form ``"package.module:Name"`` is an attribute that moved to another module, imported
+    when first asked for (so the old module adds no import that import-linter would see).
 
     :param module: the module's ``__name__`` (for the messages)
-    :param renames: old name -> new name, both attributes of that module
+    :param renames: old name -> new name in this module, or ``"module:name"`` elsewhere
     :param namespace: the module's ``globals()``, read at lookup time
     """
 
     def __getattr__(name: str) -> Any:
-        if name in renames:
-            new = renames[name]
-            warn_renamed(f"{module}.{name}", f"{module}.{new}")
-            return namespace[new]
-        raise AttributeError(f"module {module!r} has no attribute {name!r}")
+        if name not in renames:
+            raise AttributeError(f"module {module!r} has no attribute {name!r}")
+        target_module, _, target = renames[name].rpartition(":")
+        if not target_module:
+            warn_renamed(f"{module}.{name}", f"{module}.{target}")
+            return namespace[target]
+        warn_renamed(f"{module}.{name}", f"{target_module}.{target}")
+        return getattr(importlib.import_module(target_module), target)
 
     return __getattr__
 

@@ -11,7 +11,7 @@ from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.type_aliases import GymEnv, Schedule
 
 from sb3_vlog.baseline.baseline import BaselineDQN
-from sb3_vlog.common.base import ValueTerms
+from sb3_vlog.common.base import ValueTerms, document_hyperparameters
 from sb3_vlog.common.buffers import OracleReplayBufferSamples
 from sb3_vlog.common.guards import check_range
 from sb3_vlog.common.oracle import DEFAULT_ORACLE_KEYS
@@ -22,6 +22,7 @@ from sb3_vlog.oracle_dqn import OracleDQN
 TeacherLike = OracleDQN | str | os.PathLike
 
 
+@document_hyperparameters
 class OPDDQN(BaselineDQN):
     """
     The OPD-style method (Sec. 5.2, App. A): a Baseline student (executor keys only) trained with
@@ -38,51 +39,12 @@ class OPDDQN(BaselineDQN):
     :param env: the environment (Dict observations: executor keys + ``oracle_keys``)
     :param teacher: the frozen teacher: an ``OracleDQN`` or the path of a saved one
     :param mu: weight of the distillation term (10 for Maze and MinAtar, 0.01 for Mahjong)
-    :param learning_rate: learning rate of Adam (1e-4), constant or a schedule of the remaining progress
-    :param buffer_size: size of the replay buffer (1,000,000, as SB3's DQN); the paper's replay holds the whole
-        run: pass the training budget, as :func:`~sb3_vlog.experiments.runner.run_experiment` does
-    :param learning_starts: env steps of uniformly random actions before learning starts (50,000)
-    :param batch_size: minibatch size of each gradient step (128)
-    :param tau: soft-update coefficient of the target network (1 = the paper's hard copy)
-    :param gamma: discount factor (0.995)
-    :param train_freq: update the model every ``train_freq`` steps (4)
-    :param gradient_steps: gradient steps after each rollout (1)
-    :param replay_buffer_class: replay buffer class; ``None`` picks
-        :class:`~sb3_vlog.common.buffers.CompactDictReplayBuffer` (each observation stored once,
-        binary keys bit-packed) where the space allows it, else
-        :class:`~sb3_vlog.common.buffers.MaskedDictReplayBuffer`; both store next-state action masks.
-        SB3's own Dict buffers (``DictReplayBuffer``, ``HerReplayBuffer``) work too, with the
-        unmasked target; an env with action masks refuses them (they cannot store the next mask)
-    :param replay_buffer_kwargs: keyword arguments of the replay buffer
-    :param optimize_memory_usage: SB3's memory-saving replay layout; only ``False`` is accepted
-        (SB3 offers it for non-Dict observations only; the default
-        :class:`~sb3_vlog.common.buffers.CompactDictReplayBuffer` already stores each observation once)
-    :param target_update_interval: env steps between target-network updates (4,000 = 1,000 gradient steps)
-    :param exploration_fraction: fraction of training over which epsilon goes from its initial to its final value
-    :param exploration_initial_eps: initial epsilon (0.1: the paper's constant epsilon)
-    :param exploration_final_eps: final epsilon (0.1)
-    :param max_grad_norm: gradient-norm clipping; ``None`` (the paper) clips nothing
-    :param oracle_keys: the observation keys only available in training; every other key is executor
-    :param precision: ``"fp32"`` (default) or ``"bf16"``: the forward and backward passes of each
-        gradient step run under bf16 autocast, the weights, the optimizer state, the TD target and
-        the losses staying fp32 (see :mod:`sb3_vlog.common.precision`); several times faster for
-        wide layers on a CPU with AMX or AVX-512-BF16 units or a GPU with bf16. Where the device
-        has no bf16 units it warns once and runs in fp32. Saved with the model
-    :param stats_window_size: window size for the rollout logging
-    :param tensorboard_log: the log location for tensorboard (if None, no logging)
-    :param policy_kwargs: additional arguments of the policy (see the policy class)
-    :param verbose: verbosity level: 0 none, 1 info, 2 debug
-    :param seed: seed for the pseudo random generators
-    :param device: device (cpu, cuda, ...); ``"auto"`` uses the GPU if there is one
+    {hyperparameters}
     :param _init_setup_model: whether to build the networks at the creation of the instance
     """
 
     policy_aliases: ClassVar[dict[str, type[DeterministicQPolicy]]] = {"MultiInputPolicy": OPDPolicy}  # type: ignore[assignment]
-
-    @classmethod
-    def _expected_policy_module(cls) -> str | None:
-        # Files saved before sb3_vlog stored the saving class name the policy's module of then.
-        return "sb3_vlog.baseline.policies"
+    legacy_policy_module = "sb3_vlog.baseline.policies"  # where the policy lived before it had its own policies.py
 
     def __init__(
         self,

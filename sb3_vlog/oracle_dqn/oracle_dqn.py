@@ -24,8 +24,4 @@ class OracleDQN(BaselineDQN):
     """
 
     policy_aliases: ClassVar[dict[str, type[DeterministicQPolicy]]] = {"MultiInputPolicy": OraclePolicy}  # type: ignore[assignment]
-
-    @classmethod
-    def _expected_policy_module(cls) -> str | None:
-        # Files saved before sb3_vlog stored the saving class name the policy's module of then.
-        return "sb3_vlog.baseline.policies"
+    legacy_policy_module = "sb3_vlog.baseline.policies"  # where the policy lived before it had its own policies.py

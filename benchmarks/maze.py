@@ -12,7 +12,11 @@ are still going or were cut short (up to the step they reached), and ``--resume`
     python benchmarks/maze.py --resume --out runs/maze4m --jobs 2
 
 VLOG runs act on a sample of the prior, also in greedy evaluation, as the paper's authors do
-(``policy_kwargs.deterministic_latent="sample"``); ``--hp`` adds or overrides settings.
+(``policy_kwargs.deterministic_latent="sample"``); ``--hp`` adds or overrides settings. A method
+without a replay buffer (``asym-ppo``) keeps SB3's PPO settings with the maze's discount
+(:data:`ON_POLICY_SETTINGS`); it writes no checkpoints, so ``--resume`` leaves it out and says so.
+
+    python benchmarks/maze.py --algos asym-ppo --seeds 2 --out runs/maze4m
 """
 
 from __future__ import annotations
@@ -31,6 +35,10 @@ from sb3_vlog.experiments.plotting import find_runs, plot_learning_curves, plot_
 from sb3_vlog.registry import get_method
 
 MAZE_ID = "sb3_vlog/Maze-v0"
+
+ON_POLICY_SETTINGS = {"gamma": 0.995}
+"""The on-policy methods' settings: SB3's PPO defaults (rollouts of 2,048 steps, 10 epochs of
+minibatches of 64, lr 3e-4) with the paper's maze discount, that of the DQN methods."""
 
 
 def episode_lengths(run_dir: Path) -> list[int]:
@@ -151,18 +159,24 @@ def main() -> None:
         report(out, args.max_episode_steps, args.label_by)
         return
     if args.resume:
-        requests = [
-            RunRequest.resume_of(p.parent)
-            for p in sorted(out.rglob("config.json"))
-            if not (p.parent / "result.json").is_file()
-        ]
+        requests = []
+        for config_path in sorted(out.rglob("config.json")):
+            run_dir = config_path.parent
+            if (run_dir / "result.json").is_file():
+                continue
+            if not get_method(json.loads(config_path.read_text())["algo"]).replay_buffer:
+                print(f"{run_dir}: an on-policy run writes no checkpoint and cannot resume; left as it is")
+                continue
+            requests.append(RunRequest.resume_of(run_dir))
     else:
         learning_starts = args.learning_starts if args.learning_starts is not None else min(50_000, args.steps // 10)
         extra = parse_assignments(args.hp)
         requests = []
         for algo in args.algos:
-            get_method(algo)
-            hyperparams = {"learning_starts": learning_starts, **extra}
+            if get_method(algo).replay_buffer:
+                hyperparams = {"learning_starts": learning_starts, **extra}
+            else:
+                hyperparams = {**ON_POLICY_SETTINGS, **extra}
             if get_method(algo).vlog:
                 policy_kwargs = {"deterministic_latent": "sample", **hyperparams.get("policy_kwargs", {})}
                 hyperparams["policy_kwargs"] = policy_kwargs

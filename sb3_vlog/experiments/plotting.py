@@ -186,7 +186,8 @@ def maze_latents(model: object, noise_draws: int = 20, seed: int = 0, return_cel
     """
     The latent of executor observations over every maze cell (``noise_draws`` noisy readings each).
 
-    VLOG methods give the prior mean of z; the deterministic methods their latent layer.
+    VLOG methods give the prior mean of z; the deterministic methods their latent layer; an
+    actor-critic (AsymmetricPPO) its actor's last hidden layer, which reads the executor only.
 
     :param return_cells: also return each reading's cell, (n, 2) ints
     :return: the latents (n, d) and each one's distance to the goal (n,) (and the cells)
@@ -201,8 +202,11 @@ def maze_latents(model: object, noise_draws: int = 20, seed: int = 0, return_cel
     policy = model.policy  # type: ignore[attr-defined]
     obs = {"observation": th.as_tensor(noisy, device=policy.device)}
     with th.no_grad():
-        net = policy.q_net
-        z = net.prior(obs).mean if hasattr(net, "prior") else net.latent(net.encode(obs, net.input_keys, net.encoder))
+        if hasattr(policy, "actor_latent"):  # an asymmetric actor-critic: the actor's last hidden layer
+            z = policy.actor_latent(obs)
+        else:
+            net = policy.q_net
+            z = net.prior(obs).mean if hasattr(net, "prior") else net.latent(net.encode(obs, net.input_keys, net.encoder))
     dist = distances[cells[:, 0].astype(int), cells[:, 1].astype(int)]
     if return_cells:
         return z.cpu().numpy(), dist, cells.astype(int)

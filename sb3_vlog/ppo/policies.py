@@ -192,6 +192,17 @@ class AsymmetricFeaturesMixin(BasePolicy):
         preprocessed = preprocess_obs(inputs, space, normalize_images=self.normalize_images)  # type: ignore[arg-type]
         return features_extractor(preprocessed)
 
+    def actor_latent(self, obs: PyTorchObs) -> th.Tensor:
+        """
+        The actor's last hidden layer, from the executor keys only: what its action distribution
+        reads (e.g. for a PCA of what the actor has learned; the oracle keys may be absent).
+
+        :param obs: a Dict observation batch, as tensors
+        :return: the actor's latent, one row per observation
+        """
+        features = AsymmetricFeaturesMixin.extract_features(self, obs, self.pi_features_extractor)
+        return self.mlp_extractor.forward_actor(features)
+
     def acting_observation(self, observation: Any) -> dict[str, Any]:
         """
         The executor part of an observation for ``predict`` (the oracle keys, if present, are dropped).

@@ -63,6 +63,27 @@ def test_maze_benchmark_runs_in_parallel_and_reports(tmp_path: Path) -> None:
     assert "KL(q || p), mean" in check
 
 
+def test_maze_benchmark_runs_asymmetric_ppo_and_resume_leaves_it_out(tmp_path: Path) -> None:
+    """The on-policy method takes no learning_starts, gets the maze discount, and cannot resume."""
+    import json
+
+    script = str(ROOT / "benchmarks" / "maze.py")
+    common = ["--out", str(tmp_path), "--max-episode-steps", "50"]
+    args = ["--seeds", "1", "--steps", "256", "--algos", "asym-ppo", "--eval-episodes", "2", "--jobs", "1"]
+    hp = ["--hp", "n_steps=64", "batch_size=32"]
+    out = subprocess.run(
+        [sys.executable, script, *args, *common, *hp], capture_output=True, text=True, check=True, timeout=600
+    ).stdout
+    assert re.search(r"^asym-ppo\s+1\s+250-250\s", out, re.MULTILINE), out
+    config = json.loads((tmp_path / "asym-ppo" / "seed_0" / "config.json").read_text())
+    assert config["hyperparams"]["gamma"] == 0.995 and "learning_starts" not in config["hyperparams"]
+    (tmp_path / "asym-ppo" / "seed_0" / "result.json").unlink()  # as if it had been cut short
+    resumed = subprocess.run(
+        [sys.executable, script, "--resume", *common], capture_output=True, text=True, check=True, timeout=600
+    ).stdout
+    assert "an on-policy run writes no checkpoint and cannot resume" in resumed, resumed
+
+
 def test_shortest_path_moves_lead_from_the_start_to_the_goal_in_62_steps() -> None:
     import importlib.util
 

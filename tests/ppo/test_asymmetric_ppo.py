@@ -77,6 +77,18 @@ def test_action_does_not_depend_on_the_oracle() -> None:
     np.testing.assert_allclose(single, reference[0], rtol=1e-4, atol=1e-6)
 
 
+def test_actor_latent_is_what_the_action_distribution_reads() -> None:
+    model = AsymmetricPPO("MultiInputPolicy", NoisyPointMassEnv(), **SMALL)
+    policy = model.policy
+    obs = {k: th.as_tensor(v) for k, v in point_mass_obs(16).items()}
+    with th.no_grad():
+        latent = policy.actor_latent({"observation": obs["observation"]})  # no oracle needed
+        assert latent.shape == (16, policy.mlp_extractor.latent_dim_pi)
+        th.testing.assert_close(policy.actor_latent(obs), latent)
+        # the mean action is the action net on that latent
+        th.testing.assert_close(policy.get_distribution(obs).distribution.mean, policy.action_net(latent))
+
+
 def test_predict_needs_a_dict_with_the_executor_keys() -> None:
     model = AsymmetricPPO("MultiInputPolicy", NoisyPointMassEnv(), **SMALL)
     with pytest.raises(ValueError, match="needs a Dict observation"):

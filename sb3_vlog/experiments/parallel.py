@@ -4,13 +4,17 @@ Each run is a separate process (``spawn``) with its own torch thread count (1 by
 processes with torch's default threads on a 2-core machine slow each other down many times over)
 and its own run directory. Progress from every run is summed into one bar. Ctrl-C stops the
 runs: those that finished keep their results, the others keep their last checkpoint and can be
-continued with ``sb3-vlog train --resume DIR``.
+continued with ``sb3-vlog train --resume DIR``. A ``SIGTERM`` to the parent (``kill``, a cluster
+scheduler ending the job) does the same as Ctrl-C, and a worker whose parent is gone (even by
+``SIGKILL``) stops at its next progress report instead of running on as an orphan.
 """
 
 from __future__ import annotations
 
 import multiprocessing as mp
+import os
 import queue as queue_module
+import signal
 import threading
 from collections.abc import Sequence
 from concurrent.futures import Future, ProcessPoolExecutor
@@ -76,35 +80,48 @@ class RunRequest:
 
 
 _progress_queue: Any = None
+_parent_pid: int | None = None
 
 
-def _init_worker(progress_queue: Any, threads: int) -> None:
+def _init_worker(progress_queue: Any, threads: int, parent_pid: int | None = None) -> None:
     import torch as th
 
-    global _progress_queue
+    global _progress_queue, _parent_pid
     _progress_queue = progress_queue
+    _parent_pid = parent_pid
     th.set_num_threads(threads)
 
 
 class _ReportProgress(BaseCallback):
-    """Sends ``(index, env steps done)`` to the parent every :data:`PROGRESS_EVERY` env steps."""
+    """
+    Sends ``(index, env steps done)`` to the parent every :data:`PROGRESS_EVERY` env steps, and
+    stops the run there if the parent process is gone (the run keeps its last checkpoint).
+    """
 
-    def __init__(self, index: int, progress_queue: Any) -> None:
+    def __init__(self, index: int, progress_queue: Any, parent_pid: int | None = None) -> None:
         super().__init__()
         self.index = index
         self.progress_queue = progress_queue
+        self.parent_pid = parent_pid
+        self.orphaned = False
         self._last = 0
 
     def _on_step(self) -> bool:
         if self.num_timesteps - self._last >= PROGRESS_EVERY:
             self._last = self.num_timesteps
+            if self.parent_pid is not None and os.getppid() != self.parent_pid:
+                self.orphaned = True  # whoever started the runs is gone
+                return False
             self.progress_queue.put((self.index, self.num_timesteps))
         return True
 
 
 def _run_one(index: int, request: RunRequest) -> ExperimentResult:
-    callbacks = [_ReportProgress(index, _progress_queue)] if _progress_queue is not None else []
-    result = _run(request, callbacks)
+    report = _ReportProgress(index, _progress_queue, _parent_pid) if _progress_queue is not None else None
+    result = _run(request, [report] if report is not None else [])
+    if report is not None and report.orphaned:
+        # the run has closed its files; the pool's queues lead to a dead process and would block forever
+        os._exit(0)
     if _progress_queue is not None:
         _progress_queue.put((index, result.steps))
     return result
@@ -169,6 +186,17 @@ def run_in_process(request: RunRequest, threads: int = 1, progress_bar: bool = T
     return outcome
 
 
+def _raise_keyboard_interrupt(signum: int, frame: Any) -> None:
+    raise KeyboardInterrupt
+
+
+def _interrupt_on_sigterm() -> tuple[bool, Any]:
+    """Make ``SIGTERM`` stop the runs as Ctrl-C does; return whether it was set and the handler to restore."""
+    if threading.current_thread() is not threading.main_thread():
+        return False, None  # signal handlers can only be set from the main thread
+    return True, signal.signal(signal.SIGTERM, _raise_keyboard_interrupt)
+
+
 def run_many(requests: Sequence[RunRequest], jobs: int = 1, threads: int = 1, progress_bar: bool = True) -> list[RunOutcome]:
     """
     Run ``requests`` as up to ``jobs`` parallel processes, each with ``threads`` torch threads.
@@ -177,7 +205,8 @@ def run_many(requests: Sequence[RunRequest], jobs: int = 1, threads: int = 1, pr
     :param jobs: parallel processes (one per core is the fastest)
     :param threads: torch threads per process
     :param progress_bar: one tqdm line summing every run's env steps
-    :return: one outcome per request, in order; on Ctrl-C the unfinished ones say ``"interrupted"``
+    :return: one outcome per request, in order; on Ctrl-C (or ``SIGTERM``) the unfinished ones say
+        ``"interrupted"``
     :raises ValueError: for ``jobs`` or ``threads`` < 1, or two runs sharing an ``out_dir``
     """
     if jobs < 1 or threads < 1:
@@ -210,9 +239,10 @@ def run_many(requests: Sequence[RunRequest], jobs: int = 1, threads: int = 1, pr
     reader = threading.Thread(target=follow, daemon=True)
     reader.start()
     executor = ProcessPoolExecutor(
-        max_workers=jobs, mp_context=ctx, initializer=_init_worker, initargs=(progress_queue, threads)
+        max_workers=jobs, mp_context=ctx, initializer=_init_worker, initargs=(progress_queue, threads, os.getpid())
     )
     futures: list[Future[ExperimentResult]] = [executor.submit(_run_one, i, r) for i, r in enumerate(requests)]
+    sigterm_set, previous_sigterm = _interrupt_on_sigterm()
     try:
         for i, future in enumerate(futures):
             try:
@@ -237,6 +267,8 @@ def run_many(requests: Sequence[RunRequest], jobs: int = 1, threads: int = 1, pr
                 else:
                     outcome.error = "interrupted"
     finally:
+        if sigterm_set:
+            signal.signal(signal.SIGTERM, signal.SIG_DFL if previous_sigterm is None else previous_sigterm)
         executor.shutdown(wait=True, cancel_futures=True)
         stop.set()
         reader.join()

@@ -42,3 +42,76 @@ def test_ctrl_c_keeps_finished_runs_and_the_rest_resume(tmp_path: Path) -> None:
     assert "baseline on sb3_vlog/Maze-v0 (seed 0, 3000 steps)" in resumed.stdout
     assert "vlog on" not in resumed.stdout
     assert json.loads((second / "result.json").read_text())["timesteps"][-1] == 3000
+
+
+def _children(pid: int) -> list[int]:
+    """The processes whose parent is ``pid`` (from /proc)."""
+    found = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue  # gone meanwhile
+        if int(fields[1]) == pid:
+            found.append(int(stat.parent.name))
+    return found
+
+
+def _wait_gone(pids: list[int], seconds: float) -> list[int]:
+    deadline = time.monotonic() + seconds
+    alive = pids
+    while alive and time.monotonic() < deadline:
+        time.sleep(0.2)
+        alive = [p for p in alive if Path(f"/proc/{p}").exists() and "Z" not in _state(p)]
+    return alive
+
+
+def _state(pid: int) -> str:
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return "gone"
+
+
+def _start_two_long_runs(out: Path) -> tuple[subprocess.Popen[str], list[int]]:
+    cli = [sys.executable, "-m", "sb3_vlog.commands", "train"]
+    args = ["--env", "sb3_vlog/Maze-v0", "--algo", "vlog", "baseline", "--seeds", "0", "--jobs", "2"]
+    args += ["--steps", "200000", "--eval-freq", "500", "--eval-episodes", "2", "--no-progress", "--out", str(out)]
+    args += ["--hp", "learning_starts=300", "policy_kwargs.hidden_size=16", "--env-kwargs", "max_episode_steps=100"]
+    process = subprocess.Popen([*cli, *args], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    deadline = time.monotonic() + 240
+    states = [out / algo / "seed_0" / "checkpoint" / "state.pkl" for algo in ("vlog", "baseline")]
+    while not all(s.exists() for s in states):  # both workers are training
+        assert process.poll() is None and time.monotonic() < deadline, process.communicate()[0]
+        time.sleep(0.2)
+    workers = _children(process.pid)
+    assert len(workers) >= 2, workers  # the two runs (and multiprocessing's resource tracker)
+    return process, workers
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads the process tree from /proc")
+def test_sigterm_to_the_command_stops_its_workers_and_keeps_the_checkpoints(tmp_path: Path) -> None:
+    out = tmp_path / "runs"
+    process, workers = _start_two_long_runs(out)
+    process.send_signal(signal.SIGTERM)  # to the command only, as `kill PID` or a scheduler does
+    output, _ = process.communicate(timeout=120)
+    assert process.returncode == 1, output
+    for algo in ("vlog", "baseline"):
+        assert f"{algo}/seed_0 on sb3_vlog/Maze-v0: not finished (interrupted)" in output, output
+        assert (out / algo / "seed_0" / "checkpoint" / "state.pkl").is_file()
+    alive = _wait_gone(workers, 30)
+    for pid in alive:
+        os.kill(pid, signal.SIGKILL)
+    assert alive == []
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads the process tree from /proc")
+def test_workers_stop_when_the_command_is_killed(tmp_path: Path) -> None:
+    process, workers = _start_two_long_runs(tmp_path / "runs")
+    process.kill()  # SIGKILL: no handler runs in the command
+    process.wait(timeout=60)  # (its output pipe stays open while the workers live)
+    # each worker notices at its next progress report (every 1,000 env steps) and stops
+    alive = _wait_gone(workers, 90)
+    for pid in alive:  # do not leave them running if the test fails
+        os.kill(pid, signal.SIGKILL)
+    assert alive == []

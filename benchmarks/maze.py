@@ -121,10 +121,13 @@ def report(out: Path, max_episode_steps: int, label_by: str = "algo") -> None:
     for run in sorted(runs, key=lambda r: (r.name, r.seed)):
         windows = goal_rate_by_window(run.run_dir, max_episode_steps, window)
         print(f"  {run.name:<{w}}seed {run.seed}: " + " ".join(f"{g}/{n}" for g, n in windows))
+    with_model = [run for run in runs if run.model_path is not None]
+    if not with_model:
+        print("no run has a checkpoint or a saved model yet: the latent PCA is left out")
     written = [
         *plot_learning_curves(runs, out, metric="success"),
         *plot_learning_curves(runs, out, metric="eps_success"),
-        *plot_maze_pca(runs, out),
+        *(plot_maze_pca(with_model, out) if with_model else []),
         *plot_train_stats(runs, out),
     ]
     for path in written:
@@ -196,7 +199,11 @@ def main() -> None:
     outcomes = run_many(requests, jobs=args.jobs, threads=args.threads)
     for outcome in outcomes:
         if outcome.result is None:
-            print(f"{outcome.request.label}: not finished ({outcome.error}); continue with --resume --out {out}")
+            if get_method(outcome.request.algo).replay_buffer:
+                then = f"continue with --resume --out {out}"
+            else:
+                then = "an on-policy run writes no checkpoint: what it wrote is kept, run it again to go further"
+            print(f"{outcome.request.label}: not finished ({outcome.error}); {then}")
     report(out, args.max_episode_steps)
     print(f"total {time.perf_counter() - started:.0f} s")
 

@@ -77,11 +77,16 @@ def test_maze_benchmark_runs_asymmetric_ppo_and_resume_leaves_it_out(tmp_path: P
     assert re.search(r"^asym-ppo\s+1\s+250-250\s", out, re.MULTILINE), out
     config = json.loads((tmp_path / "asym-ppo" / "seed_0" / "config.json").read_text())
     assert config["hyperparams"]["gamma"] == 0.995 and "learning_starts" not in config["hyperparams"]
-    (tmp_path / "asym-ppo" / "seed_0" / "result.json").unlink()  # as if it had been cut short
+    for name in ("result.json", "model.zip"):  # as if it had been cut short
+        (tmp_path / "asym-ppo" / "seed_0" / name).unlink()
     resumed = subprocess.run(
         [sys.executable, script, "--resume", *common], capture_output=True, text=True, check=True, timeout=600
     ).stdout
     assert "an on-policy run writes no checkpoint and cannot resume" in resumed, resumed
+    # the report of runs with no model yet has the curves, and says why the PCA is missing
+    report = subprocess.run([sys.executable, script, "--report", *common], capture_output=True, text=True, check=True)
+    assert "the latent PCA is left out" in report.stdout, report.stdout
+    assert re.search(r"^asym-ppo\s+1\s+250-250\s", report.stdout, re.MULTILINE)
 
 
 def test_shortest_path_moves_lead_from_the_start_to_the_goal_in_62_steps() -> None:

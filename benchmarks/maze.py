@@ -121,13 +121,13 @@ def report(out: Path, max_episode_steps: int, label_by: str = "algo") -> None:
     for run in sorted(runs, key=lambda r: (r.name, r.seed)):
         windows = goal_rate_by_window(run.run_dir, max_episode_steps, window)
         print(f"  {run.name:<{w}}seed {run.seed}: " + " ".join(f"{g}/{n}" for g, n in windows))
-    with_model = [run for run in runs if run.model_path is not None]
-    if not with_model:
+    has_model = any(run.model_path is not None for run in runs)
+    if not has_model:
         print("no run has a checkpoint or a saved model yet: the latent PCA is left out")
     written = [
         *plot_learning_curves(runs, out, metric="success"),
         *plot_learning_curves(runs, out, metric="eps_success"),
-        *(plot_maze_pca(with_model, out) if with_model else []),
+        *(plot_maze_pca(runs, out) if has_model else []),
         *plot_train_stats(runs, out),
     ]
     for path in written:
@@ -167,10 +167,11 @@ def main() -> None:
             run_dir = config_path.parent
             if (run_dir / "result.json").is_file():
                 continue
-            if not get_method(json.loads(config_path.read_text())["algo"]).replay_buffer:
+            request = RunRequest.resume_of(run_dir)
+            if not get_method(request.algo).replay_buffer:
                 print(f"{run_dir}: an on-policy run writes no checkpoint and cannot resume; left as it is")
                 continue
-            requests.append(RunRequest.resume_of(run_dir))
+            requests.append(request)
     else:
         learning_starts = args.learning_starts if args.learning_starts is not None else min(50_000, args.steps // 10)
         extra = parse_assignments(args.hp)

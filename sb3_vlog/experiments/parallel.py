@@ -83,12 +83,12 @@ _progress_queue: Any = None
 _parent_pid: int | None = None
 
 
-def _init_worker(progress_queue: Any, threads: int, parent_pid: int | None = None) -> None:
+def _init_worker(progress_queue: Any, threads: int) -> None:
     import torch as th
 
     global _progress_queue, _parent_pid
     _progress_queue = progress_queue
-    _parent_pid = parent_pid
+    _parent_pid = os.getppid()  # the process that started the pool
     th.set_num_threads(threads)
 
 
@@ -190,13 +190,6 @@ def _raise_keyboard_interrupt(signum: int, frame: Any) -> None:
     raise KeyboardInterrupt
 
 
-def _interrupt_on_sigterm() -> tuple[bool, Any]:
-    """Make ``SIGTERM`` stop the runs as Ctrl-C does; return whether it was set and the handler to restore."""
-    if threading.current_thread() is not threading.main_thread():
-        return False, None  # signal handlers can only be set from the main thread
-    return True, signal.signal(signal.SIGTERM, _raise_keyboard_interrupt)
-
-
 def run_many(requests: Sequence[RunRequest], jobs: int = 1, threads: int = 1, progress_bar: bool = True) -> list[RunOutcome]:
     """
     Run ``requests`` as up to ``jobs`` parallel processes, each with ``threads`` torch threads.
@@ -239,10 +232,12 @@ def run_many(requests: Sequence[RunRequest], jobs: int = 1, threads: int = 1, pr
     reader = threading.Thread(target=follow, daemon=True)
     reader.start()
     executor = ProcessPoolExecutor(
-        max_workers=jobs, mp_context=ctx, initializer=_init_worker, initargs=(progress_queue, threads, os.getpid())
+        max_workers=jobs, mp_context=ctx, initializer=_init_worker, initargs=(progress_queue, threads)
     )
     futures: list[Future[ExperimentResult]] = [executor.submit(_run_one, i, r) for i, r in enumerate(requests)]
-    sigterm_set, previous_sigterm = _interrupt_on_sigterm()
+    # SIGTERM stops the runs as Ctrl-C does (a handler can only be set from the main thread)
+    on_main_thread = threading.current_thread() is threading.main_thread()
+    previous_sigterm = signal.signal(signal.SIGTERM, _raise_keyboard_interrupt) if on_main_thread else None
     try:
         for i, future in enumerate(futures):
             try:
@@ -267,8 +262,8 @@ def run_many(requests: Sequence[RunRequest], jobs: int = 1, threads: int = 1, pr
                 else:
                     outcome.error = "interrupted"
     finally:
-        if sigterm_set:
-            signal.signal(signal.SIGTERM, signal.SIG_DFL if previous_sigterm is None else previous_sigterm)
+        if on_main_thread:
+            signal.signal(signal.SIGTERM, previous_sigterm or signal.SIG_DFL)
         executor.shutdown(wait=True, cancel_futures=True)
         stop.set()
         reader.join()

@@ -8,15 +8,15 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[2]
 
 
+def benchmark_output(script: str, *args: str) -> str:
+    """The stdout of ``benchmarks/<script>`` run with ``args`` (which must exit 0)."""
+    command = [sys.executable, str(ROOT / "benchmarks" / script), *args]
+    return subprocess.run(command, capture_output=True, text=True, check=True, timeout=600).stdout
+
+
 def test_hint_bandit_main_job_prints_the_table_and_writes_the_figure(tmp_path: Path) -> None:
     args = ["--seeds", "2", "--steps", "300", "--algos", "vlog", "baseline", "--eval-episodes", "20", "--out", str(tmp_path)]
-    out = subprocess.run(
-        [sys.executable, str(ROOT / "benchmarks" / "hint_bandit.py"), *args],
-        capture_output=True,
-        text=True,
-        check=True,
-        timeout=600,
-    ).stdout
+    out = benchmark_output("hint_bandit.py", *args)
     for algo in ("vlog", "baseline"):
         row = re.search(rf"^{algo}\s+([0-9.]+) ± ([0-9.]+)\s", out, re.MULTILINE)
         assert row, out
@@ -26,16 +26,9 @@ def test_hint_bandit_main_job_prints_the_table_and_writes_the_figure(tmp_path: P
 
 
 def test_maze_benchmark_runs_in_parallel_and_reports(tmp_path: Path) -> None:
-    script = str(ROOT / "benchmarks" / "maze.py")
     common = ["--out", str(tmp_path), "--max-episode-steps", "50"]
     args = ["--seeds", "1", "--steps", "600", "--algos", "vlog", "baseline", "--eval-episodes", "2", "--jobs", "2"]
-    out = subprocess.run(
-        [sys.executable, script, *args, *common, "--learning-starts", "200", "--hp", "policy_kwargs.hidden_size=16"],
-        capture_output=True,
-        text=True,
-        check=True,
-        timeout=600,
-    ).stdout
+    out = benchmark_output("maze.py", *args, *common, "--learning-starts", "200", "--hp", "policy_kwargs.hidden_size=16")
     assert re.search(r"^vlog\s+1\s+600-600\s", out, re.MULTILINE), out
     pngs = (
         "sb3_vlog_Maze-v0_success.png",
@@ -45,19 +38,9 @@ def test_maze_benchmark_runs_in_parallel_and_reports(tmp_path: Path) -> None:
     )
     for name in pngs:
         assert (tmp_path / name).stat().st_size > 1000, name
-    report = subprocess.run([sys.executable, script, "--report", *common], capture_output=True, text=True, check=True)
-    assert re.search(r"^baseline\s+1\s", report.stdout, re.MULTILINE)
-    check = subprocess.run(
-        [
-            sys.executable,
-            str(ROOT / "benchmarks" / "maze_policy_check.py"),
-            str(tmp_path / "vlog" / "seed_0"),
-            str(tmp_path / "baseline" / "seed_0"),
-        ],
-        capture_output=True,
-        text=True,
-        check=True,
-    ).stdout
+    report = benchmark_output("maze.py", "--report", *common)
+    assert re.search(r"^baseline\s+1\s", report, re.MULTILINE)
+    check = benchmark_output("maze_policy_check.py", str(tmp_path / "vlog" / "seed_0"), str(tmp_path / "baseline" / "seed_0"))
     fractions = [float(v) for v in re.findall(r"^  (?:prior mean|executor)\s+([0-9.]+) of the readings$", check, re.MULTILINE)]
     assert len(fractions) == 2 and all(0.0 <= f <= 1.0 for f in fractions), check
     assert "KL(q || p), mean" in check
@@ -67,26 +50,20 @@ def test_maze_benchmark_runs_asymmetric_ppo_and_resume_leaves_it_out(tmp_path: P
     """The on-policy method takes no learning_starts, gets the maze discount, and cannot resume."""
     import json
 
-    script = str(ROOT / "benchmarks" / "maze.py")
     common = ["--out", str(tmp_path), "--max-episode-steps", "50"]
     args = ["--seeds", "1", "--steps", "256", "--algos", "asym-ppo", "--eval-episodes", "2", "--jobs", "1"]
-    hp = ["--hp", "n_steps=64", "batch_size=32"]
-    out = subprocess.run(
-        [sys.executable, script, *args, *common, *hp], capture_output=True, text=True, check=True, timeout=600
-    ).stdout
+    out = benchmark_output("maze.py", *args, *common, "--hp", "n_steps=64", "batch_size=32")
     assert re.search(r"^asym-ppo\s+1\s+250-250\s", out, re.MULTILINE), out
     config = json.loads((tmp_path / "asym-ppo" / "seed_0" / "config.json").read_text())
     assert config["hyperparams"]["gamma"] == 0.995 and "learning_starts" not in config["hyperparams"]
     for name in ("result.json", "model.zip"):  # as if it had been cut short
         (tmp_path / "asym-ppo" / "seed_0" / name).unlink()
-    resumed = subprocess.run(
-        [sys.executable, script, "--resume", *common], capture_output=True, text=True, check=True, timeout=600
-    ).stdout
+    resumed = benchmark_output("maze.py", "--resume", *common)
     assert "an on-policy run writes no checkpoint and cannot resume" in resumed, resumed
     # the report of runs with no model yet has the curves, and says why the PCA is missing
-    report = subprocess.run([sys.executable, script, "--report", *common], capture_output=True, text=True, check=True)
-    assert "the latent PCA is left out" in report.stdout, report.stdout
-    assert re.search(r"^asym-ppo\s+1\s+250-250\s", report.stdout, re.MULTILINE)
+    report = benchmark_output("maze.py", "--report", *common)
+    assert "the latent PCA is left out" in report, report
+    assert re.search(r"^asym-ppo\s+1\s+250-250\s", report, re.MULTILINE)
 
 
 def test_shortest_path_moves_lead_from_the_start_to_the_goal_in_62_steps() -> None:
@@ -119,11 +96,5 @@ def test_hint_bandit_runs_an_on_policy_method_with_its_own_settings(tmp_path: Pa
     assert module.settings_of("asym-ppo") == module.ON_POLICY_SETTINGS
     assert module.settings_of("vlog") == module.SETTINGS
     args = ["--seeds", "1", "--steps", "256", "--algos", "asym-ppo", "--eval-episodes", "10", "--out", str(tmp_path)]
-    out = subprocess.run(
-        [sys.executable, str(ROOT / "benchmarks" / "hint_bandit.py"), *args],
-        capture_output=True,
-        text=True,
-        check=True,
-        timeout=600,
-    ).stdout
+    out = benchmark_output("hint_bandit.py", *args)
     assert re.search(r"^asym-ppo\s+[0-9.]+ ± [0-9.]+\s", out, re.MULTILINE), out

@@ -30,6 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from sb3_vlog.common.settings import parse_assignments
+from sb3_vlog.experiments.checkpoint import CHECKPOINT_DIR
 from sb3_vlog.experiments.parallel import RunRequest, run_many
 from sb3_vlog.experiments.plotting import find_runs, plot_learning_curves, plot_maze_pca, plot_train_stats
 from sb3_vlog.registry import get_method
@@ -143,6 +144,12 @@ def main() -> None:
     parser.add_argument("--max-episode-steps", type=int, default=5000, help="maze truncation (5000 as the paper)")
     parser.add_argument("--eval-episodes", type=int, default=10, help="greedy and epsilon-greedy episodes per evaluation")
     parser.add_argument("--hp", nargs="*", default=[], metavar="KEY=VALUE", help="more hyperparameter overrides")
+    parser.add_argument(
+        "--checkpoint-freq",
+        type=int,
+        default=None,
+        help="env steps between checkpoints, for --resume (default: one per evaluation, max(steps / 200, 5000))",
+    )
     parser.add_argument("--out", default="runs/maze", help="where runs and figures are written")
     parser.add_argument("--jobs", type=int, default=2, help="parallel runs, one process each (one per core)")
     parser.add_argument("--threads", type=int, default=1, help="torch threads per run")
@@ -167,11 +174,10 @@ def main() -> None:
             run_dir = config_path.parent
             if (run_dir / "result.json").is_file():
                 continue
-            request = RunRequest.resume_of(run_dir)
-            if not get_method(request.algo).replay_buffer:
-                print(f"{run_dir}: an on-policy run writes no checkpoint and cannot resume; left as it is")
+            if not (run_dir / CHECKPOINT_DIR).is_dir():
+                print(f"{run_dir}: no checkpoint (it was started without one), so it cannot resume; left as it is")
                 continue
-            requests.append(request)
+            requests.append(RunRequest.resume_of(run_dir))
     else:
         learning_starts = args.learning_starts if args.learning_starts is not None else min(50_000, args.steps // 10)
         extra = parse_assignments(args.hp)
@@ -195,16 +201,13 @@ def main() -> None:
                         hyperparams=hyperparams,
                         env_kwargs={"max_episode_steps": args.max_episode_steps},
                         n_eval_episodes=args.eval_episodes,
+                        checkpoint_freq=args.checkpoint_freq,
                     )
                 )
     outcomes = run_many(requests, jobs=args.jobs, threads=args.threads)
     for outcome in outcomes:
         if outcome.result is None:
-            if get_method(outcome.request.algo).replay_buffer:
-                then = f"continue with --resume --out {out}"
-            else:
-                then = "an on-policy run writes no checkpoint: what it wrote is kept, run it again to go further"
-            print(f"{outcome.request.label}: not finished ({outcome.error}); {then}")
+            print(f"{outcome.request.label}: not finished ({outcome.error}); continue with --resume --out {out}")
     report(out, args.max_episode_steps)
     print(f"total {time.perf_counter() - started:.0f} s")
 

@@ -4,7 +4,8 @@ A checkpoint (``checkpoint/`` in the run directory) holds everything the rest of
 
 - ``model.zip``: the model with its optimizers, beta and its optimizer, the step and update counters
   and the last observation (SB3's ``save``);
-- ``replay_buffer.pkl``: the replay buffer (SB3's ``save_replay_buffer``);
+- ``replay_buffer.pkl``: the replay buffer (SB3's ``save_replay_buffer``) of an off-policy method;
+  an on-policy method (AsymmetricPPO) needs none, since its rollout buffer is refilled each rollout;
 - ``state.pkl``: the random states (Python, NumPy, torch, the action space), the training env in
   the middle of its episode with its Monitor counters, the evaluation history and the number of
   ``monitor.csv`` rows written so far.
@@ -99,14 +100,14 @@ class RunCheckpoint(BaseCallback):
     def save(self) -> Path:
         """Write a checkpoint now; returns its directory."""
         model = self.model
-        assert isinstance(model, OffPolicyAlgorithm)
         monitor = training_monitor(model)
         final = self.run_dir / CHECKPOINT_DIR
         tmp = self.run_dir / (CHECKPOINT_DIR + ".tmp")
         shutil.rmtree(tmp, ignore_errors=True)
         tmp.mkdir(parents=True)
         model.save(tmp / "model.zip")
-        model.save_replay_buffer(tmp / "replay_buffer.pkl")
+        if isinstance(model, OffPolicyAlgorithm):
+            model.save_replay_buffer(tmp / "replay_buffer.pkl")
         state = {
             "rng": rng_state(model),
             "env": cloudpickle.dumps(monitor.env),

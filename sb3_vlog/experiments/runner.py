@@ -206,11 +206,9 @@ def run_experiment(
         hyperparams.setdefault("buffer_size", steps)  # the paper's replay holds the whole run
     freq = eval_freq or paper_eval_freq(steps)
     if checkpoint_freq is None:
-        checkpoint_freq = freq if out is not None and off_policy else 0
+        checkpoint_freq = freq if out is not None else 0
     if checkpoint_freq and out is None:
         raise ValueError("checkpoints need an out_dir.")
-    if checkpoint_freq and not off_policy:
-        raise ValueError(f"checkpoints (and --resume) are for the off-policy methods; {algo!r} is not one.")
     checkpoint_state = load_checkpoint_state(out) if resume and out is not None else None
 
     monitor_path = str(out / "monitor.csv") if out is not None else None
@@ -229,9 +227,8 @@ def run_experiment(
         model = get_method(algo).algo_class.load(
             out / CHECKPOINT_DIR / "model.zip", env=train_env, device=device, force_reset=False
         )
-        if not isinstance(model, OffPolicyAlgorithm):
-            raise ValueError(f"resuming needs an off-policy method with a replay buffer; {algo!r} is not one.")
-        model.load_replay_buffer(out / CHECKPOINT_DIR / "replay_buffer.pkl")
+        if isinstance(model, OffPolicyAlgorithm):  # an on-policy method refills its rollout buffer
+            model.load_replay_buffer(out / CHECKPOINT_DIR / "replay_buffer.pkl")
         restore_env_state(env, checkpoint_state)
         set_rng_state(model, checkpoint_state["rng"])
     if out is not None and checkpoint_state is None:

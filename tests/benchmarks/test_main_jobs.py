@@ -1,6 +1,7 @@
 """The main job (benchmarks/hint_bandit.py) and the maze benchmark's report, on tiny budgets."""
 
 import re
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -46,24 +47,33 @@ def test_maze_benchmark_runs_in_parallel_and_reports(tmp_path: Path) -> None:
     assert "KL(q || p), mean" in check
 
 
-def test_maze_benchmark_runs_asymmetric_ppo_and_resume_leaves_it_out(tmp_path: Path) -> None:
-    """The on-policy method takes no learning_starts, gets the maze discount, and cannot resume."""
+def test_maze_benchmark_runs_asymmetric_ppo_and_resumes_it(tmp_path: Path) -> None:
+    """The on-policy method takes no learning_starts, gets the maze discount, and resumes from its checkpoint."""
     import json
 
     common = ["--out", str(tmp_path), "--max-episode-steps", "50"]
     args = ["--seeds", "1", "--steps", "256", "--algos", "asym-ppo", "--eval-episodes", "2", "--jobs", "1"]
-    out = benchmark_output("maze.py", *args, *common, "--hp", "n_steps=64", "batch_size=32")
+    ppo = ["--hp", "n_steps=64", "batch_size=32", "--checkpoint-freq", "100"]
+    out = benchmark_output("maze.py", *args, *common, *ppo)
     assert re.search(r"^asym-ppo\s+1\s+250-250\s", out, re.MULTILINE), out
-    config = json.loads((tmp_path / "asym-ppo" / "seed_0" / "config.json").read_text())
+    run = tmp_path / "asym-ppo" / "seed_0"
+    config = json.loads((run / "config.json").read_text())
     assert config["hyperparams"]["gamma"] == 0.995 and "learning_starts" not in config["hyperparams"]
-    for name in ("result.json", "model.zip"):  # as if it had been cut short
-        (tmp_path / "asym-ppo" / "seed_0" / name).unlink()
-    resumed = benchmark_output("maze.py", "--resume", *common)
-    assert "an on-policy run writes no checkpoint and cannot resume" in resumed, resumed
-    # the report of runs with no model yet has the curves, and says why the PCA is missing
+    assert (run / "checkpoint" / "model.zip").is_file() and not (run / "checkpoint" / "replay_buffer.pkl").exists()
+    for name in ("result.json", "model.zip"):  # as if it had been cut short after its checkpoint
+        (run / name).unlink()
+    # the report of runs with no final model has the curves (the PCA reads the checkpoint's model)
     report = benchmark_output("maze.py", "--report", *common)
-    assert "the latent PCA is left out" in report, report
     assert re.search(r"^asym-ppo\s+1\s+250-250\s", report, re.MULTILINE)
+    resumed = benchmark_output("maze.py", "--resume", *common)
+    assert (run / "result.json").is_file() and (run / "model.zip").is_file(), resumed
+    assert json.loads((run / "result.json").read_text())["completed"]
+    # a run started without checkpoints is left as it is, and said so
+    shutil.rmtree(run / "checkpoint")
+    for name in ("result.json", "model.zip"):
+        (run / name).unlink()
+    again = benchmark_output("maze.py", "--resume", *common)
+    assert "no checkpoint (it was started without one), so it cannot resume" in again, again
 
 
 def test_shortest_path_moves_lead_from_the_start_to_the_goal_in_62_steps() -> None:

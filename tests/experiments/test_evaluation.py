@@ -10,7 +10,7 @@ import torch as th
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.evaluation import evaluate_policy
 
-from sb3_vlog import VLOGDQN, BaselineDQN
+from sb3_vlog import VLOGDQN, AsymmetricPPO, BaselineDQN
 from sb3_vlog.experiments.evaluation import (
     PaperEvalCallback,
     evaluate_episodes,
@@ -22,6 +22,7 @@ from sb3_vlog.experiments.runner import make_env, resume_experiment, run_experim
 MAZE = "sb3_vlog/Maze-v0"
 SHORT_MAZE = {"max_episode_steps": 60}
 SMALL = {"learning_starts": 200, "policy_kwargs": {"hidden_size": 32}, "target_update_interval": 200}
+SMALL_PPO = {"n_steps": 120, "batch_size": 60, "n_epochs": 2, "policy_kwargs": {"net_arch": [32]}}
 
 
 BANDIT = "sb3_vlog/OracleHintBandit-v0"
@@ -122,10 +123,11 @@ def monitor_rows(run_dir: Path) -> list[list[str]]:
         return [row[:2] for row in csv.reader(f)][2:]  # reward and length; the wall-clock column differs
 
 
-@pytest.mark.parametrize("algo", ["vlog", "baseline"])
+@pytest.mark.parametrize("algo", ["vlog", "baseline", "asym-ppo"])
 def test_a_resumed_run_equals_one_uninterrupted_run(tmp_path: Path, algo: str) -> None:
+    hyperparams = SMALL_PPO if algo == "asym-ppo" else SMALL  # asym-ppo: on-policy, its checkpoint has no replay
     settings = dict(
-        steps=2_400, hyperparams=SMALL, eval_freq=600, n_eval_episodes=3, checkpoint_freq=500, env_kwargs=SHORT_MAZE
+        steps=2_400, hyperparams=hyperparams, eval_freq=600, n_eval_episodes=3, checkpoint_freq=500, env_kwargs=SHORT_MAZE
     )
     whole = run_experiment(MAZE, algo, seed=1, out_dir=tmp_path / "whole", **settings)
     cut = run_experiment(MAZE, algo, seed=1, out_dir=tmp_path / "cut", callbacks=[StopAt(1_333)], **settings)
@@ -133,7 +135,7 @@ def test_a_resumed_run_equals_one_uninterrupted_run(tmp_path: Path, algo: str) -
     resumed = resume_experiment(tmp_path / "cut")
     assert resumed.completed
     # bit for bit: the parameters, the evaluations and the training episodes
-    cls = VLOGDQN if algo == "vlog" else BaselineDQN
+    cls = {"vlog": VLOGDQN, "baseline": BaselineDQN, "asym-ppo": AsymmetricPPO}[algo]
     a, b = cls.load(tmp_path / "whole" / "model.zip"), cls.load(tmp_path / "cut" / "model.zip")
     for (name, x), (_, y) in zip(a.policy.state_dict().items(), b.policy.state_dict().items(), strict=True):
         assert th.equal(x, y), name

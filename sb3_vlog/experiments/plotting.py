@@ -93,11 +93,29 @@ def mean_sem(curves: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
     return stacked.mean(axis=0), sem
 
 
+def seed_tails(runs: list[RunCurve], curves: list[np.ndarray], length: int) -> list[tuple[int, np.ndarray, np.ndarray]]:
+    """
+    The parts of the longer runs' curves past the first ``length`` points (where the mean over seeds stops).
+
+    :return: ``(seed, env steps, values)`` per run longer than ``length``, from its point ``length - 1``
+        on, so that the tail joins the mean curve
+    """
+    tails = []
+    for run, curve in zip(runs, curves, strict=True):
+        if len(curve) > length:
+            start = max(length - 1, 0)
+            tails.append((run.seed, run.timesteps[start : len(curve)], curve[start:]))
+    return tails
+
+
 def plot_learning_curves(
     runs: list[RunCurve], out_dir: str | Path, metric: str = "return", normalize_by: str | None = None
 ) -> list[Path]:
     """
     One PNG per env: the mean ± SEM over seeds of each method's evaluation curve.
+
+    The mean runs as far as the method's shortest run; a longer run goes on alone as a thin dashed
+    line of the same colour, so that no evaluation is dropped from the figure.
 
     :param runs: runs from :func:`find_runs`
     :param out_dir: where to write ``<env>_<metric>.png``
@@ -126,7 +144,7 @@ def plot_learning_curves(
             scale = float(np.mean([r.mean_returns[-1] for r in methods[normalize_by]]))
             if scale == 0:
                 raise ValueError(f"cannot normalise {env_id} by {normalize_by!r}: its final mean return is 0.")
-        fig, ax = plt.subplots(figsize=(6, 4))
+        fig, ax = plt.subplots(figsize=(8, 4))
         for algo, algo_runs in sorted(methods.items()):
             if metric in ("success", "eps_success"):
                 rates = [r.success_rates if metric == "success" else r.eps_success_rates for r in algo_runs]
@@ -137,15 +155,17 @@ def plot_learning_curves(
                 curves = [r.mean_returns / scale for r in algo_runs]
             mean, sem = mean_sem(curves)  # type: ignore[arg-type]
             steps = algo_runs[0].timesteps[: len(mean)]
-            ax.plot(steps, mean, label=f"{algo} (n={len(algo_runs)})")
+            (line,) = ax.plot(steps, mean, label=f"{algo} (n={len(algo_runs)})")
             ax.fill_between(steps, mean - sem, mean + sem, alpha=0.25)
+            for seed, tail_steps, values in seed_tails(algo_runs, curves, len(mean)):  # type: ignore[arg-type]
+                ax.plot(tail_steps, values, color=line.get_color(), lw=0.8, ls="--", label=f"{algo} seed {seed} alone")
         ylabel = {"success": "success rate (greedy)", "eps_success": "success rate (epsilon-greedy)", "return": "return"}[
             metric
         ]
         if normalize_by is not None and metric == "return":
             ylabel = f"return / final return of {normalize_by}"
         ax.set(xlabel="env steps", ylabel=ylabel, title=env_id)
-        ax.legend()
+        ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))  # beside the curves, not over them
         fig.tight_layout()
         path = out / f"{env_id.replace('/', '_')}_{metric}.png"
         fig.savefig(path, dpi=120)

@@ -9,7 +9,7 @@ import pytest
 from sb3_vlog.commands import main
 from sb3_vlog.experiments import run_experiment
 from sb3_vlog.experiments.algos import env_defaults, get_method, parse_assignments
-from sb3_vlog.experiments.plotting import find_runs, mean_sem
+from sb3_vlog.experiments.plotting import RunCurve, find_runs, mean_sem, seed_tails
 
 SMALL = ["learning_starts=50", "policy_kwargs.hidden_size=16", "train_freq=1"]
 
@@ -78,6 +78,19 @@ def test_mean_sem() -> None:
     mean, sem = mean_sem([np.array([1.0, 2.0, 3.0]), np.array([3.0, 4.0])])
     np.testing.assert_allclose(mean, [2.0, 3.0])
     np.testing.assert_allclose(sem, [np.std([1, 3], ddof=1) / np.sqrt(2)] * 2)
+
+
+def test_the_longer_runs_go_on_past_the_mean_as_their_own_curves() -> None:
+    steps = np.array([10, 20, 30, 40, 50])
+    curves = [np.array([0.0, 0.5]), np.array([0.0, 1.0, 1.0, 0.5]), np.array([1.0, 1.0])]
+    runs = [RunCurve(Path("r"), "env", "vlog", seed, steps[: len(c)], c, c) for seed, c in enumerate(curves)]
+    mean, _ = mean_sem(curves)
+    tails = seed_tails(runs, curves, len(mean))
+    assert len(tails) == 1  # only seed 1 is longer than the mean
+    seed, tail_steps, values = tails[0]
+    assert seed == 1
+    np.testing.assert_array_equal(tail_steps, [20, 30, 40])  # joins the mean at its last point
+    np.testing.assert_array_equal(values, [1.0, 1.0, 0.5])
 
 
 def test_train_runs_seeds_in_parallel_refuses_to_overwrite_and_resumes(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:

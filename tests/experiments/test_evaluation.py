@@ -10,7 +10,7 @@ import torch as th
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.evaluation import evaluate_policy
 
-from sb3_vlog import VLOGDQN, AsymmetricPPO, BaselineDQN
+from sb3_vlog import VLOGDQN, AsymmetricPPO, BaselineDQN, MaskableAsymmetricPPO
 from sb3_vlog.experiments.evaluation import (
     PaperEvalCallback,
     evaluate_episodes,
@@ -123,19 +123,32 @@ def monitor_rows(run_dir: Path) -> list[list[str]]:
         return [row[:2] for row in csv.reader(f)][2:]  # reward and length; the wall-clock column differs
 
 
-@pytest.mark.parametrize("algo", ["vlog", "baseline", "asym-ppo"])
-def test_a_resumed_run_equals_one_uninterrupted_run(tmp_path: Path, algo: str) -> None:
-    hyperparams = SMALL_PPO if algo == "asym-ppo" else SMALL  # asym-ppo: on-policy, its checkpoint has no replay
+@pytest.mark.parametrize(
+    ("algo", "env_id", "env_kwargs"),
+    [
+        ("vlog", MAZE, SHORT_MAZE),
+        ("baseline", MAZE, SHORT_MAZE),
+        ("asym-ppo", MAZE, SHORT_MAZE),
+        ("asym-ppo-masked", "sb3_vlog/MaskedHint-v0", {}),  # raises on an action its mask forbids
+    ],
+)
+def test_a_resumed_run_equals_one_uninterrupted_run(tmp_path: Path, algo: str, env_id: str, env_kwargs: dict) -> None:
+    on_policy = algo.startswith("asym-ppo")  # its checkpoint has no replay buffer
     settings = dict(
-        steps=2_400, hyperparams=hyperparams, eval_freq=600, n_eval_episodes=3, checkpoint_freq=500, env_kwargs=SHORT_MAZE
+        steps=2_400,
+        hyperparams=SMALL_PPO if on_policy else SMALL,
+        eval_freq=600,
+        n_eval_episodes=3,
+        checkpoint_freq=500,
+        env_kwargs=env_kwargs,
     )
-    whole = run_experiment(MAZE, algo, seed=1, out_dir=tmp_path / "whole", **settings)
-    cut = run_experiment(MAZE, algo, seed=1, out_dir=tmp_path / "cut", callbacks=[StopAt(1_333)], **settings)
+    whole = run_experiment(env_id, algo, seed=1, out_dir=tmp_path / "whole", **settings)
+    cut = run_experiment(env_id, algo, seed=1, out_dir=tmp_path / "cut", callbacks=[StopAt(1_333)], **settings)
     assert not cut.completed and not (tmp_path / "cut" / "result.json").exists()
     resumed = resume_experiment(tmp_path / "cut")
     assert resumed.completed
     # bit for bit: the parameters, the evaluations and the training episodes
-    cls = {"vlog": VLOGDQN, "baseline": BaselineDQN, "asym-ppo": AsymmetricPPO}[algo]
+    cls = {"vlog": VLOGDQN, "baseline": BaselineDQN, "asym-ppo": AsymmetricPPO, "asym-ppo-masked": MaskableAsymmetricPPO}[algo]
     a, b = cls.load(tmp_path / "whole" / "model.zip"), cls.load(tmp_path / "cut" / "model.zip")
     for (name, x), (_, y) in zip(a.policy.state_dict().items(), b.policy.state_dict().items(), strict=True):
         assert th.equal(x, y), name

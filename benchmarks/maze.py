@@ -30,7 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from sb3_vlog.common.settings import parse_assignments
-from sb3_vlog.experiments.checkpoint import CHECKPOINT_DIR
+from sb3_vlog.experiments.checkpoint import has_checkpoint
 from sb3_vlog.experiments.parallel import RunRequest, run_many
 from sb3_vlog.experiments.plotting import find_runs, plot_learning_curves, plot_maze_pca, plot_train_stats
 from sb3_vlog.registry import get_method
@@ -174,7 +174,7 @@ def main() -> None:
             run_dir = config_path.parent
             if (run_dir / "result.json").is_file():
                 continue
-            if not (run_dir / CHECKPOINT_DIR).is_dir():
+            if not has_checkpoint(run_dir):
                 print(f"{run_dir}: no checkpoint (it was started without one), so it cannot resume; left as it is")
                 continue
             requests.append(RunRequest.resume_of(run_dir))

@@ -128,9 +128,19 @@ class RunCheckpoint(BaseCallback):
         return final
 
 
+def checkpoint_state_path(run_dir: str | Path) -> Path:
+    """Where a run's checkpoint keeps its ``state.pkl`` (written last, so it exists only once complete)."""
+    return Path(run_dir) / CHECKPOINT_DIR / "state.pkl"
+
+
+def has_checkpoint(run_dir: str | Path) -> bool:
+    """Whether the run in ``run_dir`` has a checkpoint to resume from."""
+    return checkpoint_state_path(run_dir).is_file()
+
+
 def load_checkpoint_state(run_dir: str | Path) -> dict[str, Any]:
     """The ``state.pkl`` of a run's checkpoint."""
-    path = Path(run_dir) / CHECKPOINT_DIR / "state.pkl"
+    path = checkpoint_state_path(run_dir)
     if not path.is_file():
         raise FileNotFoundError(
             f"{run_dir} has no checkpoint ({path} is missing): only runs started with checkpoints can be resumed."

@@ -45,6 +45,7 @@ from sb3_vlog.common.save_util import (
     policy_kwargs_differences,
     read_saved_data,
 )
+from sb3_vlog.common.subnormals import flush_subnormals
 from sb3_vlog.common.td import double_dqn_target
 
 SelfGuidedDQNBase = TypeVar("SelfGuidedDQNBase", bound="GuidedDQNBase")
@@ -88,6 +89,10 @@ HYPERPARAMETER_DOCS = """\
         the losses staying fp32 (see :mod:`sb3_vlog.common.precision`); several times faster for
         wide layers on a CPU with AMX or AVX-512-BF16 units or a GPU with bf16. Where the device
         has no bf16 units it warns once and runs in fp32. Saved with the model
+    :param flush_denormal: run ``learn()`` with subnormal floats flushed to zero on the CPU (``True``, the
+        default), restoring the previous mode after; Adam leaves the moments of zero-gradient weights
+        subnormal for good, which made the maze's gradient steps twice as slow (see
+        :mod:`sb3_vlog.common.subnormals`). ``False`` leaves torch's mode as it is
     :param stats_window_size: window size for the rollout logging
     :param tensorboard_log: the log location for tensorboard (if None, no logging)
     :param policy_kwargs: additional arguments of the policy (see the policy class)
@@ -166,6 +171,7 @@ class GuidedDQNBase(DQN):
         max_grad_norm: float | None = None,
         oracle_keys: str | tuple[str, ...] | list[str] = DEFAULT_ORACLE_KEYS,
         precision: str = "fp32",
+        flush_denormal: bool = True,
         stats_window_size: int = 100,
         tensorboard_log: str | None = None,
         policy_kwargs: dict[str, Any] | None = None,
@@ -205,6 +211,9 @@ class GuidedDQNBase(DQN):
         stats_window_size = check_int("stats_window_size", stats_window_size, 1, owner)
         self.oracle_keys = normalize_oracle_keys(oracle_keys)
         self.precision = check_precision(precision, owner)
+        if not isinstance(flush_denormal, bool):
+            raise TypeError(f"{owner}: flush_denormal must be True or False, got {flush_denormal!r}.")
+        self.flush_denormal = flush_denormal
         self._run_precision = "fp32"  # set by _setup_model (see run_precision)
         setattr(self, SAVED_CLASS_KEY, class_path(type(self)))  # saved: load() refuses a file of another class
         policy_kwargs = dict(policy_kwargs or {})
@@ -499,14 +508,15 @@ class GuidedDQNBase(DQN):
             extra device synchronisation
         """
         check_int("total_timesteps", total_timesteps, 0, type(self).__name__)
-        return super().learn(
-            total_timesteps=total_timesteps,
-            callback=callback,
-            log_interval=log_interval,
-            tb_log_name=tb_log_name or type(self).__name__,
-            reset_num_timesteps=reset_num_timesteps,
-            progress_bar=progress_bar,
-        )
+        with flush_subnormals(self.flush_denormal):
+            return super().learn(
+                total_timesteps=total_timesteps,
+                callback=callback,
+                log_interval=log_interval,
+                tb_log_name=tb_log_name or type(self).__name__,
+                reset_num_timesteps=reset_num_timesteps,
+                progress_bar=progress_bar,
+            )
 
     def _excluded_save_params(self) -> list[str]:
         return [*super()._excluded_save_params(), "_last_action_masks", "split", "_run_precision"]

@@ -36,6 +36,7 @@ from tqdm import tqdm
 from sb3_vlog.common.base import GuidedDQNBase
 from sb3_vlog.common.buffers import OracleReplayBufferSamples
 from sb3_vlog.common.guards import check_finite_logs
+from sb3_vlog.common.subnormals import flush_subnormals
 from sb3_vlog.mahjong.dataset import MahjongDataset
 from sb3_vlog.offline.accuracy import AccuracyReport, evaluate_accuracy
 from sb3_vlog.offline.objectives import OfflineObjective, make_objective
@@ -180,6 +181,10 @@ class OfflineTrainer:
         """
         if n_steps < 1:
             raise ValueError(f"n_steps must be >= 1, got {n_steps}.")
+        with flush_subnormals(self.model.flush_denormal):  # as the model's learn() (see sb3_vlog.common.subnormals)
+            return self._train(n_steps)
+
+    def _train(self, n_steps: int) -> OfflineTrainResult:
         start = time.perf_counter()
         model = self.model
         logs: dict[str, list[th.Tensor]] = {}

@@ -10,7 +10,7 @@ surrogate from the actor's log-probabilities.
 from __future__ import annotations
 
 import warnings
-from typing import Any, ClassVar
+from typing import Any, ClassVar, TypeVar
 
 from sb3_contrib import MaskablePPO
 from stable_baselines3 import PPO
@@ -20,12 +20,15 @@ from stable_baselines3.common.type_aliases import GymEnv
 
 from sb3_vlog.common.masking import is_masking_supported
 from sb3_vlog.common.oracle import DEFAULT_ORACLE_KEYS, ObservationSplit, normalize_oracle_keys
+from sb3_vlog.common.subnormals import flush_subnormals
 from sb3_vlog.ppo.policies import (
     AsymmetricActorCriticPolicy,
     MaskableAsymmetricActorCriticPolicy,
     MaskableMultiInputPolicy,
     MultiInputPolicy,
 )
+
+SelfAsymmetric = TypeVar("SelfAsymmetric", bound="AsymmetricOnPolicyMixin")
 
 
 class AsymmetricOnPolicyMixin(OnPolicyAlgorithm):
@@ -38,6 +41,8 @@ class AsymmetricOnPolicyMixin(OnPolicyAlgorithm):
     :param env: the environment
     :param oracle_keys: the observation keys only the critic reads
     :param buffer_size: ignored (an on-policy rollout holds ``n_steps * n_envs`` transitions)
+    :param flush_denormal: run ``learn()`` with subnormal floats flushed to zero on the CPU (as the
+        DQN family; see :mod:`sb3_vlog.common.subnormals`)
     :param kwargs: the algorithm's other arguments
     """
 
@@ -47,9 +52,13 @@ class AsymmetricOnPolicyMixin(OnPolicyAlgorithm):
         env: GymEnv | str,
         oracle_keys: str | tuple[str, ...] | list[str] = DEFAULT_ORACLE_KEYS,
         buffer_size: int | None = None,
+        flush_denormal: bool = True,
         **kwargs: Any,
     ) -> None:
         self.oracle_keys = normalize_oracle_keys(oracle_keys)
+        if not isinstance(flush_denormal, bool):
+            raise TypeError(f"{type(self).__name__}: flush_denormal must be True or False, got {flush_denormal!r}.")
+        self.flush_denormal = flush_denormal
         policy_kwargs = dict(kwargs.pop("policy_kwargs", None) or {})
         if "oracle_keys" in policy_kwargs and normalize_oracle_keys(policy_kwargs["oracle_keys"]) != self.oracle_keys:
             raise ValueError(
@@ -68,6 +77,11 @@ class AsymmetricOnPolicyMixin(OnPolicyAlgorithm):
 
     def _check_action_masks(self) -> None:
         """Hook: what to do when the env has action masks."""
+
+    def learn(self: SelfAsymmetric, *args: Any, **kwargs: Any) -> SelfAsymmetric:
+        """SB3's ``learn`` (with the arguments of the algorithm it extends), under ``flush_denormal``."""
+        with flush_subnormals(self.flush_denormal):
+            return super().learn(*args, **kwargs)
 
     def _excluded_save_params(self) -> list[str]:
         return [*super()._excluded_save_params(), "split"]
@@ -91,6 +105,8 @@ class AsymmetricPPO(AsymmetricOnPolicyMixin, PPO):
     :param buffer_size: not used: the rollout buffer of an on-policy method holds
         ``n_steps * n_envs`` transitions. Accepted (and ignored) so that code building every
         sb3_vlog method with the DQN family's ``buffer_size`` builds this one too; set ``n_steps``.
+    :param flush_denormal: run ``learn()`` with subnormal floats flushed to zero on the CPU (``True``,
+        the default), restoring the previous mode after (see :mod:`sb3_vlog.common.subnormals`)
     :param kwargs: SB3's PPO hyperparameters with SB3's defaults (``learning_rate=3e-4``,
         ``n_steps=2048``, ``batch_size=64``, ``n_epochs=10``, ``gamma=0.99``, ``gae_lambda=0.95``,
         ``clip_range=0.2``, ``ent_coef=0.0``, ``vf_coef=0.5``, ``max_grad_norm=0.5``, ``use_sde``,
@@ -122,6 +138,7 @@ class MaskableAsymmetricPPO(AsymmetricOnPolicyMixin, MaskablePPO):
     :param env: the environment (Dict observations: executor keys + ``oracle_keys``; ``action_masks()``)
     :param oracle_keys: the observation keys only the critic reads; every other key is executor
     :param buffer_size: not used (as in :class:`AsymmetricPPO`)
+    :param flush_denormal: as in :class:`AsymmetricPPO`
     :param kwargs: sb3-contrib's MaskablePPO hyperparameters with its defaults (as PPO's, without gSDE)
     """
 

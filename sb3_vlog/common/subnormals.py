@@ -5,10 +5,10 @@ more slowly than with a normal float. Adam makes such values and keeps them: a w
 gradient is exactly zero (an input or hidden unit that is never active, an output the loss never
 reaches) has its moment estimates multiplied by ``beta1 = 0.9`` and ``beta2 = 0.999`` at every
 step, and once they are within a few hundred units of the smallest subnormal, the product rounds
-back to the same value, so they stay subnormal for the rest of the run. On the 10x10 maze, after a million
-env steps, 60-70% of the Adam state of every DQN-family method was subnormal, and each
-``optimizer.step()`` took 12 times longer than with the same state flushed to zero; the whole run
-went twice as fast with the flush (see the results page's speed section).
+back to the same value, so they stay subnormal for the rest of the run. On the 10x10 maze, after 0.6-2.6M
+env steps, 58-70% of the Adam state of every DQN-family method was subnormal, and each
+``optimizer.step()`` took 13-18 times longer than with the same state flushed to zero; the runs
+trained 1.7-2.0 times faster with the flush (``benchmarks/subnormals.py``; the performance page).
 
 With ``flush_denormal=True`` (the default) the algorithms' ``learn()`` runs with
 ``torch.set_flush_denormal(True)``, which sets the CPU's flush-to-zero and denormals-are-zero

@@ -14,9 +14,9 @@ are still going or were cut short (up to the step they reached), and ``--resume`
 VLOG runs act on a sample of the prior, also in greedy evaluation, as the paper's authors do
 (``policy_kwargs.deterministic_latent="sample"``); ``--hp`` adds or overrides settings. A method
 without a replay buffer (``asym-ppo``) keeps SB3's PPO settings with the maze's discount
-(:data:`ON_POLICY_SETTINGS`); it writes no checkpoints, so ``--resume`` leaves it out and says so.
+(:data:`ON_POLICY_SETTINGS`); it checkpoints and resumes like the others (without a replay buffer).
 
-    python benchmarks/maze.py --algos asym-ppo --seeds 2 --out runs/maze4m
+    python benchmarks/maze.py --algos asym-ppo --seeds 2 --checkpoint-freq 100000 --out runs/maze4m
 """
 
 from __future__ import annotations

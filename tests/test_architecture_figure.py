@@ -1,6 +1,5 @@
 """docs/scripts/render_architecture.py draws the architecture figure the method page shows."""
 
-import importlib.util
 from pathlib import Path
 
 import pytest
@@ -8,14 +7,10 @@ import pytest
 pytest.importorskip("matplotlib")
 
 ROOT = Path(__file__).resolve().parents[1]
-SCRIPT = ROOT / "docs" / "scripts" / "render_architecture.py"
 
 
-def test_the_figure_has_both_encoders_the_kl_and_the_decoder(tmp_path: Path) -> None:
-    spec = importlib.util.spec_from_file_location("render_architecture", SCRIPT)
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
+def test_the_figure_has_both_encoders_the_kl_and_the_decoder(tmp_path: Path, load_script) -> None:
+    module = load_script("docs/scripts/render_architecture.py")
     module.main(["--out", str(tmp_path)])
     svg = (tmp_path / "vlog_architecture.svg").read_text()
     for label in ("prior encoder", "posterior encoder", "KL(q", "dueling decoder", "argmax Q", "the oracle is never read"):

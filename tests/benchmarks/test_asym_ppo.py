@@ -1,19 +1,12 @@
 """benchmarks/asym_ppo.py: a tiny run prints the table of both methods and the final comparison."""
 
-import importlib.util
 import re
-from pathlib import Path
 
 import pytest
 
-SCRIPT = Path(__file__).resolve().parents[2] / "benchmarks" / "asym_ppo.py"
 
-
-def test_tiny_run_prints_mean_and_sem_per_evaluation(capsys: pytest.CaptureFixture[str]) -> None:
-    spec = importlib.util.spec_from_file_location("asym_ppo_benchmark", SCRIPT)
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
+def test_tiny_run_prints_mean_and_sem_per_evaluation(capsys: pytest.CaptureFixture[str], load_script) -> None:
+    module = load_script("benchmarks/asym_ppo.py")
     args = ["--seeds", "2", "--steps", "64", "--eval-every", "32", "--episodes", "1", "--n-envs", "2"]
     module.main([*args, "--n-steps", "16", "--batch-size", "32", "--n-epochs", "1"])
     lines = [line for line in capsys.readouterr().out.splitlines() if not line.startswith("#")]

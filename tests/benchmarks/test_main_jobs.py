@@ -76,13 +76,8 @@ def test_maze_benchmark_runs_asymmetric_ppo_and_resumes_it(tmp_path: Path) -> No
     assert "no checkpoint (it was started without one), so it cannot resume" in again, again
 
 
-def test_shortest_path_moves_lead_from_the_start_to_the_goal_in_62_steps() -> None:
-    import importlib.util
-
-    spec = importlib.util.spec_from_file_location("maze_policy_check", ROOT / "benchmarks" / "maze_policy_check.py")
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
+def test_shortest_path_moves_lead_from_the_start_to_the_goal_in_62_steps(load_script) -> None:
+    module = load_script("benchmarks/maze_policy_check.py")
     from sb3_vlog.envs.maze import GOAL, MAZE_CELLS, START, transition_table
 
     good, table = module.shortest_path_moves(), transition_table(MAZE_CELLS)
@@ -96,13 +91,8 @@ def test_shortest_path_moves_lead_from_the_start_to_the_goal_in_62_steps() -> No
     assert good.any(axis=2).sum() == MAZE_CELLS.size - 1  # every cell but the goal has a move closer
 
 
-def test_hint_bandit_runs_an_on_policy_method_with_its_own_settings(tmp_path: Path) -> None:
-    from importlib.util import module_from_spec, spec_from_file_location
-
-    spec = spec_from_file_location("hint_bandit", ROOT / "benchmarks" / "hint_bandit.py")
-    assert spec is not None and spec.loader is not None
-    module = module_from_spec(spec)
-    spec.loader.exec_module(module)
+def test_hint_bandit_runs_an_on_policy_method_with_its_own_settings(tmp_path: Path, load_script) -> None:
+    module = load_script("benchmarks/hint_bandit.py")
     assert module.settings_of("asym-ppo") == module.ON_POLICY_SETTINGS
     assert module.settings_of("vlog") == module.SETTINGS
     args = ["--seeds", "1", "--steps", "256", "--algos", "asym-ppo", "--eval-episodes", "10", "--out", str(tmp_path)]

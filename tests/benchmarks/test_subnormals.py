@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import importlib.util
 import re
 import subprocess
 import sys
@@ -16,14 +15,6 @@ from sb3_vlog.experiments.runner import run_experiment
 
 SCRIPT = Path(__file__).resolve().parents[2] / "benchmarks" / "subnormals.py"
 SMALL = {"learning_starts": 100, "policy_kwargs": {"hidden_size": 32}, "target_update_interval": 100}
-
-
-def load_script():
-    spec = importlib.util.spec_from_file_location("subnormals_benchmark", SCRIPT)
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
 
 
 def stuck_state(n_zero_grad: int, n_live: int) -> dict:
@@ -40,8 +31,8 @@ def stuck_state(n_zero_grad: int, n_live: int) -> dict:
     return optimizer.state_dict()
 
 
-def test_the_subnormal_share_counts_the_stuck_moments_and_the_flush_is_undone() -> None:
-    bench = load_script()
+def test_the_subnormal_share_counts_the_stuck_moments_and_the_flush_is_undone(load_script) -> None:
+    bench = load_script("benchmarks/subnormals.py")
     state = stuck_state(n_zero_grad=3, n_live=5)
     assert bench.subnormal_share(state) == (2 * 3, 2 * 8)  # exp_avg and exp_avg_sq of the 3 zero-gradient weights
     assert bench.optimizer_step_ms(state, flush=True, n_steps=3) > 0

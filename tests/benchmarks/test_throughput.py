@@ -1,6 +1,5 @@
 """benchmarks/throughput.py: a tiny real run of every algorithm, and the printed figures."""
 
-import importlib.util
 import re
 import subprocess
 import sys
@@ -9,14 +8,6 @@ from pathlib import Path
 import pytest
 
 SCRIPT = Path(__file__).resolve().parents[2] / "benchmarks" / "throughput.py"
-
-
-def load_script():
-    spec = importlib.util.spec_from_file_location("throughput_benchmark", SCRIPT)
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
 
 
 def test_tiny_run_prints_each_algorithm_and_the_ratio_last() -> None:
@@ -37,9 +28,9 @@ def test_tiny_run_prints_each_algorithm_and_the_ratio_last() -> None:
     assert ratio and float(ratio.group(1)) == pytest.approx(figures["VLOGDQN"] / figures["SB3 DQN"], abs=0.006)
 
 
-def test_dqn_gets_the_executor_frame_and_the_same_cnn() -> None:
+def test_dqn_gets_the_executor_frame_and_the_same_cnn(load_script) -> None:
     pytest.importorskip("minatar")
-    bench = load_script()
+    bench = load_script("benchmarks/throughput.py")
     args = bench.parse_args(["--warmup", "128", "--buffer-size", "500"])
     dqn, vlog = bench.make_model("dqn", args), bench.make_model("vlog", args)
     assert dqn.observation_space == vlog.observation_space["observation"]
@@ -58,8 +49,8 @@ def test_dqn_gets_the_executor_frame_and_the_same_cnn() -> None:
     assert dqn.train_freq == vlog.train_freq and dqn.gradient_steps == vlog.gradient_steps == 1
 
 
-def test_bad_arguments_are_refused() -> None:
-    bench = load_script()
+def test_bad_arguments_are_refused(load_script) -> None:
+    bench = load_script("benchmarks/throughput.py")
     with pytest.raises(SystemExit):
         bench.parse_args(["--warmup", "64"])
     with pytest.raises(SystemExit):
@@ -68,9 +59,9 @@ def test_bad_arguments_are_refused() -> None:
         bench.parse_args(["--steps", "10", "--rounds", "11"])
 
 
-def test_rounds_time_every_step_after_the_warm_up() -> None:
+def test_rounds_time_every_step_after_the_warm_up(load_script) -> None:
     pytest.importorskip("minatar")
-    bench = load_script()
+    bench = load_script("benchmarks/throughput.py")
     args = bench.parse_args(["--steps", "30", "--warmup", "128", "--buffer-size", "500", "--rounds", "3"])
     run = bench.TimedRun("baseline", args)
     for _ in range(3):
@@ -91,7 +82,7 @@ def test_maze_run_prints_the_maze_figure_last() -> None:
     assert last and float(last.group(1)) == pytest.approx(vlog, abs=0.06)
 
 
-def test_bf16_run_labels_the_precision_and_prints_its_ratio() -> None:
+def test_bf16_run_labels_the_precision_and_prints_its_ratio(load_script) -> None:
     pytest.importorskip("minatar")
     args = ["--steps", "8", "--warmup", "128", "--buffer-size", "500", "--precision", "bf16"]
     args += ["--algos", "dqn", "vlog", "vlog-fp32"]
@@ -102,7 +93,7 @@ def test_bf16_run_labels_the_precision_and_prints_its_ratio() -> None:
     assert names == ["SB3 DQN", "VLOGDQN (bf16)", "VLOGDQN (fp32)"]
     assert re.fullmatch(r"vlog bf16/fp32 speed ratio: [0-9.]+", lines[-2])
     assert re.fullmatch(r"vlog/dqn speed ratio: [0-9.]+", lines[-1])
-    bench = load_script()
+    bench = load_script("benchmarks/throughput.py")
     parsed = bench.parse_args(["--precision", "bf16"])
     assert bench.make_model("vlog", parsed).precision == "bf16"
     assert bench.make_model("vlog-fp32", parsed).precision == "fp32"

@@ -1,8 +1,5 @@
 """docs/scripts/render_envs.py writes the three env pictures of the docs."""
 
-import importlib.util
-from pathlib import Path
-
 import numpy as np
 import pytest
 
@@ -10,13 +7,9 @@ pytest.importorskip("matplotlib")
 pytest.importorskip("minatar")
 pytest.importorskip("pymahjong")
 
-SCRIPT = Path(__file__).resolve().parents[2] / "docs" / "scripts" / "render_envs.py"
 
-
-def test_render_envs_writes_the_pictures(tmp_path):
-    spec = importlib.util.spec_from_file_location("render_envs", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
+def test_render_envs_writes_the_pictures(tmp_path, load_script):
+    module = load_script("docs/scripts/render_envs.py")
     module.main(["--out", str(tmp_path)])
     import matplotlib.image
 

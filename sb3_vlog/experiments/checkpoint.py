@@ -20,6 +20,8 @@ from __future__ import annotations
 import pickle
 import random
 import shutil
+import time
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -77,9 +79,18 @@ class RunCheckpoint(BaseCallback):
     :param run_dir: the run directory
     :param every: env steps between checkpoints
     :param evaluation: the run's evaluation callback (its history goes into the checkpoint)
+    :param started: ``time.perf_counter()`` when this session of the run started (default: now)
+    :param earlier_wall_s: seconds the run trained in earlier sessions, up to the checkpoint it resumed from
     """
 
-    def __init__(self, run_dir: str | Path, every: int, evaluation: PaperEvalCallback) -> None:
+    def __init__(
+        self,
+        run_dir: str | Path,
+        every: int,
+        evaluation: PaperEvalCallback,
+        started: float | None = None,
+        earlier_wall_s: float = 0.0,
+    ) -> None:
         super().__init__()
         if every < 1:
             raise ValueError(f"checkpoint interval must be >= 1 env step, got {every}.")
@@ -87,6 +98,13 @@ class RunCheckpoint(BaseCallback):
         self.every = every
         self.evaluation = evaluation
         self.next_checkpoint = every
+        self.started = time.perf_counter() if started is None else started
+        self.earlier_wall_s = earlier_wall_s
+
+    def wall_time_s(self) -> float:
+        """Seconds the run has trained, over its sessions: the earlier ones (up to the checkpoint
+        resumed from) and this one so far."""
+        return self.earlier_wall_s + time.perf_counter() - self.started
 
     def _on_step(self) -> bool:
         return True
@@ -116,6 +134,7 @@ class RunCheckpoint(BaseCallback):
             "evaluation": self.evaluation.state(),
             "next_checkpoint": max(self.next_checkpoint, self.num_timesteps + self.every),
             "num_timesteps": self.num_timesteps,
+            "wall_time_s": self.wall_time_s(),
         }
         with open(tmp / "state.pkl", "wb") as f:
             pickle.dump(state, f)
@@ -148,6 +167,22 @@ def load_checkpoint_state(run_dir: str | Path) -> dict[str, Any]:
     with open(path, "rb") as f:
         state: dict[str, Any] = pickle.load(f)
     return state
+
+
+def earlier_training_time(run_dir: str | Path | None, checkpoint_state: dict[str, Any]) -> float:
+    """
+    Seconds a resumed run trained before, up to its checkpoint. A checkpoint written before
+    sb3_vlog recorded it has none: then 0, with a warning that ``wall_time_s`` counts this session only.
+    """
+    if "wall_time_s" in checkpoint_state:
+        return float(checkpoint_state["wall_time_s"])
+    warnings.warn(
+        f"{run_dir}: its checkpoint does not record how long the run trained (it was written by an older "
+        "sb3_vlog), so the result's wall_time_s counts this session only.",
+        UserWarning,
+        stacklevel=3,
+    )
+    return 0.0
 
 
 def restore_env_state(monitor: Monitor, state: dict[str, Any]) -> None:

@@ -31,6 +31,7 @@ from sb3_vlog.common.settings import merge
 from sb3_vlog.experiments.checkpoint import (
     CHECKPOINT_DIR,
     RunCheckpoint,
+    earlier_training_time,
     load_checkpoint_state,
     restore_env_state,
     set_rng_state,
@@ -57,7 +58,9 @@ class ExperimentResult:
     :param auc_return: the mean of the evaluation returns over training (area under the curve / length)
     :param final_beta: beta at the end (VLOG methods), else None
     :param final_kl: the last logged KL (VLOG methods), else None
-    :param wall_time_s: seconds the run took
+    :param wall_time_s: seconds the run trained, over all its sessions: a resumed run adds this session
+        to the earlier ones up to the checkpoint it resumed from (what an interrupted session did after
+        its last checkpoint was redone, and counts once)
     :param out_dir: where the run was written (None: nothing written)
     :param eps_success_rates: success rate of the epsilon-greedy evaluation episodes
     :param eval_wall_time_s: seconds spent in evaluations
@@ -251,7 +254,12 @@ def run_experiment(
     stats = TrainStatsLog(out / "train_stats.csv", every=max(1, min(freq, 10_000))) if out is not None else None
     if stats is not None:
         run_callbacks.append(stats)
-    checkpoint = RunCheckpoint(out, checkpoint_freq, evaluation) if checkpoint_freq and out is not None else None
+    earlier_wall_s = earlier_training_time(out, checkpoint_state) if checkpoint_state is not None else 0.0
+    checkpoint = (
+        RunCheckpoint(out, checkpoint_freq, evaluation, started=start, earlier_wall_s=earlier_wall_s)
+        if checkpoint_freq and out is not None
+        else None
+    )
     if checkpoint is not None:
         run_callbacks.append(checkpoint)
     if checkpoint_state is not None:
@@ -286,7 +294,7 @@ def run_experiment(
         auc_return=float(np.mean(returns)) if returns else float("nan"),
         final_beta=float(model.beta) if hasattr(model, "beta") else None,
         final_kl=float(train_stats["kl"]) if "kl" in train_stats else None,
-        wall_time_s=time.perf_counter() - start,
+        wall_time_s=earlier_wall_s + time.perf_counter() - start,
         out_dir=str(out) if out is not None else None,
         eps_success_rates=evaluation.mean_curve("eps_successes"),
         eval_wall_time_s=float(np.sum(evaluation.history["eval_wall_s"])),

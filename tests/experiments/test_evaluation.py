@@ -2,6 +2,8 @@
 
 import csv
 import json
+import pickle
+import time
 from pathlib import Path
 
 import numpy as np
@@ -11,6 +13,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.evaluation import evaluate_policy
 
 from sb3_vlog import VLOGDQN, AsymmetricPPO, BaselineDQN, MaskableAsymmetricPPO
+from sb3_vlog.experiments.checkpoint import checkpoint_state_path, load_checkpoint_state
 from sb3_vlog.experiments.evaluation import (
     PaperEvalCallback,
     evaluate_episodes,
@@ -145,8 +148,15 @@ def test_a_resumed_run_equals_one_uninterrupted_run(tmp_path: Path, algo: str, e
     whole = run_experiment(env_id, algo, seed=1, out_dir=tmp_path / "whole", **settings)
     cut = run_experiment(env_id, algo, seed=1, out_dir=tmp_path / "cut", callbacks=[StopAt(1_333)], **settings)
     assert not cut.completed and not (tmp_path / "cut" / "result.json").exists()
+    earlier = load_checkpoint_state(tmp_path / "cut")["wall_time_s"]
+    assert 0 < earlier <= cut.wall_time_s
+    started = time.perf_counter()
     resumed = resume_experiment(tmp_path / "cut")
+    session = time.perf_counter() - started
     assert resumed.completed
+    # the run's training time adds this session to the earlier one, up to the checkpoint it resumed from
+    assert earlier < resumed.wall_time_s <= earlier + session
+    assert json.loads((tmp_path / "cut" / "result.json").read_text())["wall_time_s"] == resumed.wall_time_s
     # bit for bit: the parameters, the evaluations and the training episodes
     cls = {"vlog": VLOGDQN, "baseline": BaselineDQN, "asym-ppo": AsymmetricPPO, "asym-ppo-masked": MaskableAsymmetricPPO}[algo]
     a, b = cls.load(tmp_path / "whole" / "model.zip"), cls.load(tmp_path / "cut" / "model.zip")
@@ -160,6 +170,19 @@ def test_a_resumed_run_equals_one_uninterrupted_run(tmp_path: Path, algo: str, e
     assert monitor_rows(tmp_path / "whole") == monitor_rows(tmp_path / "cut")
     if algo == "vlog":
         assert a.beta == b.beta
+
+
+def test_a_checkpoint_without_its_training_time_resumes_with_a_warning(tmp_path: Path) -> None:
+    settings = dict(steps=900, hyperparams=SMALL, checkpoint_freq=300, eval_freq=450, n_eval_episodes=2, env_kwargs=SHORT_MAZE)
+    run_experiment(MAZE, "baseline", out_dir=tmp_path, callbacks=[StopAt(400)], **settings)
+    state_path = checkpoint_state_path(tmp_path)
+    state = pickle.loads(state_path.read_bytes())
+    del state["wall_time_s"]  # as sb3_vlog wrote checkpoints before it recorded the training time
+    state_path.write_bytes(pickle.dumps(state))
+    started = time.perf_counter()
+    with pytest.warns(UserWarning, match="wall_time_s counts this session only"):
+        resumed = resume_experiment(tmp_path)
+    assert resumed.completed and 0 < resumed.wall_time_s <= time.perf_counter() - started
 
 
 def test_resume_needs_a_checkpoint(tmp_path: Path) -> None:

@@ -79,6 +79,16 @@ def first_solved(timesteps: np.ndarray, rates: np.ndarray, level: float = 0.9) -
     return f"{int(timesteps[hits[0]]):,}" if hits.size else "-"
 
 
+def relapses(rates: np.ndarray, level: float = 0.9) -> str:
+    """After the first evaluation whose success rate reaches ``level``: how many of the later ones fall
+    below it, as ``below/later`` (``-`` if none reached it). A policy that solved the maze and lost it."""
+    hits = np.flatnonzero(rates >= level)
+    if not hits.size:
+        return "-"
+    later = rates[hits[0] + 1 :]
+    return f"{int((later < level).sum())}/{later.size}"
+
+
 def report(out: Path, max_episode_steps: int, label_by: str = "algo") -> None:
     """Print the table of every maze run below ``out`` and write the figures there (groups: see ``find_runs``)."""
     runs = [r for r in find_runs([out], label_by=label_by) if r.env_id == MAZE_ID]
@@ -116,6 +126,14 @@ def report(out: Path, max_episode_steps: int, label_by: str = "algo") -> None:
             greedy = first_solved(run.timesteps, run.success_rates) if run.success_rates is not None else "-"
             eps_at = first_solved(run.timesteps, run.eps_success_rates) if run.eps_success_rates is not None else "-"
             cells.append(f"seed {run.seed}: {greedy} ({eps_at})")
+        print(f"  {algo:<{w}}" + "; ".join(cells))
+    print("per seed: after that, greedy (epsilon-greedy) evaluations below 0.9 / evaluations:")
+    for algo, algo_runs in sorted(by_algo.items()):
+        cells = []
+        for run in sorted(algo_runs, key=lambda r: r.seed):
+            greedy = relapses(run.success_rates) if run.success_rates is not None else "-"
+            eps_after = relapses(run.eps_success_rates) if run.eps_success_rates is not None else "-"
+            cells.append(f"seed {run.seed}: {greedy} ({eps_after})")
         print(f"  {algo:<{w}}" + "; ".join(cells))
     window = 100_000
     print(f"training episodes that reached the goal per {window:,} env steps (reached/ended):")

@@ -6,6 +6,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
+
 ROOT = Path(__file__).resolve().parents[2]
 
 
@@ -41,10 +43,18 @@ def test_maze_benchmark_runs_in_parallel_and_reports(tmp_path: Path) -> None:
         assert (tmp_path / name).stat().st_size > 1000, name
     report = benchmark_output("maze.py", "--report", *common)
     assert re.search(r"^baseline\s+1\s", report, re.MULTILINE)
+    assert re.search(r"^  vlog\s+seed 0: (-|[0-9]+/[0-9]+) \((-|[0-9]+/[0-9]+)\)$", report.split("below 0.9")[1], re.MULTILINE)
     check = benchmark_output("maze_policy_check.py", str(tmp_path / "vlog" / "seed_0"), str(tmp_path / "baseline" / "seed_0"))
     fractions = [float(v) for v in re.findall(r"^  (?:prior mean|executor)\s+([0-9.]+) of the readings$", check, re.MULTILINE)]
     assert len(fractions) == 2 and all(0.0 <= f <= 1.0 for f in fractions), check
     assert "KL(q || p), mean" in check
+
+
+def test_relapses_count_the_evaluations_below_the_level_after_the_first_that_reached_it(load_script) -> None:
+    relapses = load_script("benchmarks/maze.py").relapses
+    assert relapses(np.array([0.0, 0.5, 1.0, 1.0, 0.0, 0.9, 0.3])) == "2/4"
+    assert relapses(np.array([0.0, 1.0])) == "0/0"
+    assert relapses(np.array([0.0, 0.8])) == "-"
 
 
 def test_maze_benchmark_runs_asymmetric_ppo_and_resumes_it(tmp_path: Path) -> None:

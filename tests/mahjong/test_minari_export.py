@@ -1,4 +1,4 @@
-"""The Minari export of a Tenhou dataset: read back with Minari's own loader, compared record by record."""
+"""The Minari export of a Tenhou (or self-play) dataset: read back with Minari's own loader, compared record by record."""
 
 from __future__ import annotations
 
@@ -27,13 +27,15 @@ def _load(root: Path, monkeypatch: pytest.MonkeyPatch, dataset_id: str = DEFAULT
 
 @pytest.mark.filterwarnings("ignore:`author_email` is set to None")
 @pytest.mark.parametrize("data_format", FORMATS)
+@pytest.mark.parametrize("source_fixture", ["tenhou_dataset", "selfplay_dataset"])  # the second needs no ../shared
 def test_round_trip_record_by_record(
-    data_format: str, tenhou_dataset: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+    data_format: str, source_fixture: str, request: pytest.FixtureRequest, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     if data_format == "hdf5" and importlib.util.find_spec("h5py") is None:
         pytest.skip("Minari's hdf5 storage needs h5py")
-    source = MahjongDataset(tenhou_dataset, device="cpu")
-    summary = export_minari(tenhou_dataset, tmp_path / "minari", data_format=data_format, author_email="test@example.org")
+    source_dir: Path = request.getfixturevalue(source_fixture)
+    source = MahjongDataset(source_dir, device="cpu")
+    summary = export_minari(source_dir, tmp_path / "minari", data_format=data_format, author_email="test@example.org")
     assert summary["steps"] == len(source) and summary["bytes"] > 0
     dataset = _load(tmp_path / "minari", monkeypatch)
     assert dataset.total_steps == len(source) and dataset.total_episodes == summary["episodes"]

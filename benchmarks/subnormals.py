@@ -33,7 +33,7 @@ import torch as th
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.save_util import load_from_zip_file
 
-from sb3_vlog.common.subnormals import subnormals_flushed
+from sb3_vlog.common.subnormals import flush_subnormals
 from sb3_vlog.experiments.checkpoint import checkpoint_state_path, has_checkpoint
 from sb3_vlog.experiments.runner import resume_experiment
 
@@ -63,16 +63,12 @@ def optimizer_step_ms(optimizer_state: dict[str, Any], flush: bool, n_steps: int
     optimizer.load_state_dict(copy.deepcopy(optimizer_state))  # load_state_dict keeps the tensors, and step() changes them
     for param, (_, state) in zip(params, sorted(optimizer_state["state"].items()), strict=True):
         param.grad = state["exp_avg"].clone()  # subnormal where the run's gradients were zero
-    before = subnormals_flushed()
-    th.set_flush_denormal(flush)
-    try:
+    with flush_subnormals(flush):  # False: torch's default mode, as outside learn()
         optimizer.step()
         start = time.perf_counter()
         for _ in range(n_steps):
             optimizer.step()
         return (time.perf_counter() - start) / n_steps * 1e3
-    finally:
-        th.set_flush_denormal(before)
 
 
 class FloatMode(BaseCallback):

@@ -45,7 +45,7 @@ from sb3_vlog.common.save_util import (
     policy_kwargs_differences,
     read_saved_data,
 )
-from sb3_vlog.common.subnormals import flush_subnormals
+from sb3_vlog.common.subnormals import check_flush_denormal, flush_subnormals
 from sb3_vlog.common.td import double_dqn_target
 
 SelfGuidedDQNBase = TypeVar("SelfGuidedDQNBase", bound="GuidedDQNBase")
@@ -211,9 +211,7 @@ class GuidedDQNBase(DQN):
         stats_window_size = check_int("stats_window_size", stats_window_size, 1, owner)
         self.oracle_keys = normalize_oracle_keys(oracle_keys)
         self.precision = check_precision(precision, owner)
-        if not isinstance(flush_denormal, bool):
-            raise TypeError(f"{owner}: flush_denormal must be True or False, got {flush_denormal!r}.")
-        self.flush_denormal = flush_denormal
+        self.flush_denormal = check_flush_denormal(flush_denormal, owner)
         self._run_precision = "fp32"  # set by _setup_model (see run_precision)
         setattr(self, SAVED_CLASS_KEY, class_path(type(self)))  # saved: load() refuses a file of another class
         policy_kwargs = dict(policy_kwargs or {})

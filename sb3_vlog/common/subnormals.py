@@ -36,6 +36,13 @@ def subnormals_flushed() -> bool:
     return bool((th.tensor([_SUBNORMAL], dtype=th.float32) * 1.0).item() == 0.0)
 
 
+def check_flush_denormal(value: object, owner: str) -> bool:
+    """The ``flush_denormal`` argument, checked: ``True`` or ``False``, else a ``TypeError`` naming ``owner``."""
+    if not isinstance(value, bool):
+        raise TypeError(f"{owner}: flush_denormal must be True or False, got {value!r}.")
+    return value
+
+
 @contextlib.contextmanager
 def flush_subnormals(enabled: bool = True) -> Iterator[None]:
     """

@@ -20,7 +20,7 @@ from stable_baselines3.common.type_aliases import GymEnv
 
 from sb3_vlog.common.masking import is_masking_supported
 from sb3_vlog.common.oracle import DEFAULT_ORACLE_KEYS, ObservationSplit, normalize_oracle_keys
-from sb3_vlog.common.subnormals import flush_subnormals
+from sb3_vlog.common.subnormals import check_flush_denormal, flush_subnormals
 from sb3_vlog.ppo.policies import (
     AsymmetricActorCriticPolicy,
     MaskableAsymmetricActorCriticPolicy,
@@ -56,9 +56,7 @@ class AsymmetricOnPolicyMixin(OnPolicyAlgorithm):
         **kwargs: Any,
     ) -> None:
         self.oracle_keys = normalize_oracle_keys(oracle_keys)
-        if not isinstance(flush_denormal, bool):
-            raise TypeError(f"{type(self).__name__}: flush_denormal must be True or False, got {flush_denormal!r}.")
-        self.flush_denormal = flush_denormal
+        self.flush_denormal = check_flush_denormal(flush_denormal, type(self).__name__)
         policy_kwargs = dict(kwargs.pop("policy_kwargs", None) or {})
         if "oracle_keys" in policy_kwargs and normalize_oracle_keys(policy_kwargs["oracle_keys"]) != self.oracle_keys:
             raise ValueError(

@@ -25,6 +25,7 @@ import argparse
 import csv
 import json
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -89,6 +90,17 @@ def relapses(rates: np.ndarray, level: float = 0.9) -> str:
     return f"{int((later < level).sum())}/{later.size}"
 
 
+def print_per_seed(by_algo: dict[str, list], width: int, cell: Callable[[np.ndarray, np.ndarray], str]) -> None:
+    """One line per method: ``cell(timesteps, success rates)`` of each seed, greedy (epsilon-greedy)."""
+    for algo, algo_runs in sorted(by_algo.items()):
+        cells = []
+        for run in sorted(algo_runs, key=lambda r: r.seed):
+            greedy = cell(run.timesteps, run.success_rates) if run.success_rates is not None else "-"
+            eps = cell(run.timesteps, run.eps_success_rates) if run.eps_success_rates is not None else "-"
+            cells.append(f"seed {run.seed}: {greedy} ({eps})")
+        print(f"  {algo:<{width}}" + "; ".join(cells))
+
+
 def report(out: Path, max_episode_steps: int, label_by: str = "algo") -> None:
     """Print the table of every maze run below ``out`` and write the figures there (groups: see ``find_runs``)."""
     runs = [r for r in find_runs([out], label_by=label_by) if r.env_id == MAZE_ID]
@@ -120,21 +132,9 @@ def report(out: Path, max_episode_steps: int, label_by: str = "algo") -> None:
             f"{mean_sem(eps):>18}{mean_sem(means):>14}{f'{reached}/{episodes}':>27}{wall:>12}"
         )
     print("per seed: first evaluation with greedy success >= 0.9 (epsilon-greedy):")
-    for algo, algo_runs in sorted(by_algo.items()):
-        cells = []
-        for run in sorted(algo_runs, key=lambda r: r.seed):
-            greedy = first_solved(run.timesteps, run.success_rates) if run.success_rates is not None else "-"
-            eps_at = first_solved(run.timesteps, run.eps_success_rates) if run.eps_success_rates is not None else "-"
-            cells.append(f"seed {run.seed}: {greedy} ({eps_at})")
-        print(f"  {algo:<{w}}" + "; ".join(cells))
+    print_per_seed(by_algo, w, first_solved)
     print("per seed: after that, greedy (epsilon-greedy) evaluations below 0.9 / evaluations:")
-    for algo, algo_runs in sorted(by_algo.items()):
-        cells = []
-        for run in sorted(algo_runs, key=lambda r: r.seed):
-            greedy = relapses(run.success_rates) if run.success_rates is not None else "-"
-            eps_after = relapses(run.eps_success_rates) if run.eps_success_rates is not None else "-"
-            cells.append(f"seed {run.seed}: {greedy} ({eps_after})")
-        print(f"  {algo:<{w}}" + "; ".join(cells))
+    print_per_seed(by_algo, w, lambda _, rates: relapses(rates))
     window = 100_000
     print(f"training episodes that reached the goal per {window:,} env steps (reached/ended):")
     for run in sorted(runs, key=lambda r: (r.name, r.seed)):

@@ -168,7 +168,7 @@ def _train(args: argparse.Namespace) -> int:
 
 def _train_requests(args: argparse.Namespace) -> list[RunRequest]:
     """The runs a ``train`` command asks for, checked before anything runs."""
-    from sb3_vlog.experiments.checkpoint import CHECKPOINT_DIR
+    from sb3_vlog.experiments.checkpoint import has_checkpoint
     from sb3_vlog.experiments.parallel import RunRequest
     from sb3_vlog.registry import get_method
 
@@ -181,7 +181,7 @@ def _train_requests(args: argparse.Namespace) -> list[RunRequest]:
             if not found:
                 raise FileNotFoundError(f"--resume {given}: no run directory (config.json) there or below.")
             dirs += [d for d in found if not (d / "result.json").is_file()]
-        missing = [str(d) for d in dirs if not (d / CHECKPOINT_DIR / "state.pkl").is_file()]
+        missing = [str(d) for d in dirs if not has_checkpoint(d)]
         if missing:
             raise FileNotFoundError(f"--resume: these runs have no checkpoint to continue from: {', '.join(missing)}.")
         if not dirs:

@@ -152,13 +152,28 @@ def checkpoint_state_path(run_dir: str | Path) -> Path:
     return Path(run_dir) / CHECKPOINT_DIR / "state.pkl"
 
 
+def finish_interrupted_swap(run_dir: str | Path) -> None:
+    """
+    Put back the previous checkpoint if the process was killed between the two renames of
+    :meth:`RunCheckpoint.save`, which leaves no ``checkpoint/`` but a complete ``checkpoint.old/``.
+    ``checkpoint.tmp/`` is not used: a kill while it is written leaves it incomplete.
+    """
+    run_dir = Path(run_dir)
+    old = run_dir / (CHECKPOINT_DIR + ".old")
+    if not checkpoint_state_path(run_dir).is_file() and (old / "state.pkl").is_file():
+        shutil.rmtree(run_dir / CHECKPOINT_DIR, ignore_errors=True)
+        old.rename(run_dir / CHECKPOINT_DIR)
+
+
 def has_checkpoint(run_dir: str | Path) -> bool:
     """Whether the run in ``run_dir`` has a checkpoint to resume from."""
+    finish_interrupted_swap(run_dir)
     return checkpoint_state_path(run_dir).is_file()
 
 
 def load_checkpoint_state(run_dir: str | Path) -> dict[str, Any]:
     """The ``state.pkl`` of a run's checkpoint."""
+    finish_interrupted_swap(run_dir)
     path = checkpoint_state_path(run_dir)
     if not path.is_file():
         raise FileNotFoundError(

@@ -185,6 +185,21 @@ def test_a_checkpoint_without_its_training_time_resumes_with_a_warning(tmp_path:
     assert resumed.completed and 0 < resumed.wall_time_s <= time.perf_counter() - started
 
 
+def test_a_kill_between_the_checkpoint_renames_resumes_from_the_previous_checkpoint(tmp_path: Path) -> None:
+    settings = dict(steps=900, hyperparams=SMALL, checkpoint_freq=300, eval_freq=450, n_eval_episodes=2, env_kwargs=SHORT_MAZE)
+    whole = run_experiment(MAZE, "baseline", out_dir=tmp_path / "whole", **settings)
+    cut = tmp_path / "cut"
+    run_experiment(MAZE, "baseline", out_dir=cut, callbacks=[StopAt(700)], **settings)
+    # killed after "checkpoint -> checkpoint.old" and before "checkpoint.tmp -> checkpoint"
+    (cut / "checkpoint").rename(cut / "checkpoint.old")
+    (cut / "checkpoint.tmp").mkdir()
+    (cut / "checkpoint.tmp" / "state.pkl").write_bytes(b"cut short")
+    resumed = resume_experiment(cut)
+    assert resumed.completed and not (cut / "checkpoint.old").exists()
+    assert resumed.mean_returns == whole.mean_returns
+    assert monitor_rows(tmp_path / "whole") == monitor_rows(cut)
+
+
 def test_resume_needs_a_checkpoint(tmp_path: Path) -> None:
     run_experiment(MAZE, "baseline", steps=300, out_dir=tmp_path, hyperparams=SMALL, checkpoint_freq=0, env_kwargs=SHORT_MAZE)
     with pytest.raises(FileNotFoundError, match="no checkpoint"):

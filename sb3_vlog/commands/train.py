@@ -291,18 +291,21 @@ RUN_FILES = (
     "model.zip",
     "result.json",
 )
-RUN_DIRS = ("tb", "checkpoint", "checkpoint.tmp", "checkpoint.old")
+RUN_DIRS = ("tb",)
+"""A run's directories, besides its checkpoints' (``sb3_vlog.experiments.checkpoint.CHECKPOINT_DIRS``)."""
 
 
 def _remove_run(out: Path) -> None:
     """Remove the files of a run (and only those) before ``--overwrite`` starts it afresh."""
     import shutil
 
+    from sb3_vlog.experiments.checkpoint import CHECKPOINT_DIRS
+
     if not (out / "config.json").is_file():
         raise FileExistsError(f"{out} is not empty and holds no run (config.json): refusing to overwrite it.")
     for name in RUN_FILES:
         (out / name).unlink(missing_ok=True)
-    for name in RUN_DIRS:
+    for name in (*RUN_DIRS, *CHECKPOINT_DIRS):
         shutil.rmtree(out / name, ignore_errors=True)
 
 

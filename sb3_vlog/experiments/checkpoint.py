@@ -36,6 +36,12 @@ from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from sb3_vlog.experiments.evaluation import PaperEvalCallback
 
 CHECKPOINT_DIR = "checkpoint"
+CHECKPOINT_TMP_DIR = CHECKPOINT_DIR + ".tmp"
+"""Where :meth:`RunCheckpoint.save` writes a new checkpoint before swapping it in."""
+CHECKPOINT_OLD_DIR = CHECKPOINT_DIR + ".old"
+"""Where the previous checkpoint waits while the new one is swapped in."""
+CHECKPOINT_DIRS = (CHECKPOINT_DIR, CHECKPOINT_TMP_DIR, CHECKPOINT_OLD_DIR)
+"""Every directory a run's checkpoints use."""
 MONITOR_STATE = ("t_start", "rewards", "needs_reset", "episode_returns", "episode_lengths", "episode_times", "total_steps")
 """The Monitor attributes a resumed run needs (its counters and the episode in progress)."""
 
@@ -120,7 +126,7 @@ class RunCheckpoint(BaseCallback):
         model = self.model
         monitor = training_monitor(model)
         final = self.run_dir / CHECKPOINT_DIR
-        tmp = self.run_dir / (CHECKPOINT_DIR + ".tmp")
+        tmp = self.run_dir / CHECKPOINT_TMP_DIR
         shutil.rmtree(tmp, ignore_errors=True)
         tmp.mkdir(parents=True)
         model.save(tmp / "model.zip")
@@ -138,7 +144,7 @@ class RunCheckpoint(BaseCallback):
         }
         with open(tmp / "state.pkl", "wb") as f:
             pickle.dump(state, f)
-        old = self.run_dir / (CHECKPOINT_DIR + ".old")
+        old = self.run_dir / CHECKPOINT_OLD_DIR
         shutil.rmtree(old, ignore_errors=True)
         if final.exists():
             final.rename(old)
@@ -159,7 +165,7 @@ def finish_interrupted_swap(run_dir: str | Path) -> None:
     ``checkpoint.tmp/`` is not used: a kill while it is written leaves it incomplete.
     """
     run_dir = Path(run_dir)
-    old = run_dir / (CHECKPOINT_DIR + ".old")
+    old = run_dir / CHECKPOINT_OLD_DIR
     if not checkpoint_state_path(run_dir).is_file() and (old / "state.pkl").is_file():
         shutil.rmtree(run_dir / CHECKPOINT_DIR, ignore_errors=True)
         old.rename(run_dir / CHECKPOINT_DIR)
@@ -173,9 +179,8 @@ def has_checkpoint(run_dir: str | Path) -> bool:
 
 def load_checkpoint_state(run_dir: str | Path) -> dict[str, Any]:
     """The ``state.pkl`` of a run's checkpoint."""
-    finish_interrupted_swap(run_dir)
     path = checkpoint_state_path(run_dir)
-    if not path.is_file():
+    if not has_checkpoint(run_dir):
         raise FileNotFoundError(
             f"{run_dir} has no checkpoint ({path} is missing): only runs started with checkpoints can be resumed."
         )

@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 import torch as th
 
+from sb3_vlog.common.latent import gaussian_kl
 from sb3_vlog.envs.maze import GOAL, MAZE_CELLS, goal_distances, transition_table
 from sb3_vlog.registry import get_method
 
@@ -74,7 +75,7 @@ def check(run_dir: Path, draws: int, seed: int) -> dict[str, float]:
             for name, z in ways.items():
                 actions = net.decoder(z).argmax(dim=1).numpy()
                 figures[name] = float(good[np.arange(len(actions)), actions].mean())
-            kl = model.kl_term(posterior, prior)
+            kl = gaussian_kl(posterior, prior).mean()
             figures["KL(q || p), mean"] = float(kl)
             figures["beta"] = model.beta
             agree = net.decoder(prior.mean).argmax(1) == net.decoder(posterior.mean).argmax(1)

@@ -579,7 +579,7 @@ class GuidedDQNBase(DQN):
                         "the saved networks: leave policy_kwargs out, or give those the model was built with."
                     )
                 del kwargs["policy_kwargs"]  # equal: the stored ones are used
-        return super().load(
+        model = super().load(
             path,
             env=env,
             device=device,
@@ -588,6 +588,15 @@ class GuidedDQNBase(DQN):
             force_reset=force_reset,
             **kwargs,
         )
+        model._after_load(data, kwargs)
+        return model
+
+    def _after_load(self, data: dict[str, Any] | None, overrides: dict[str, Any]) -> None:
+        """
+        Called by :meth:`load` on the loaded model with the file's raw ``data`` entry and the
+        attributes given to ``load``: a class fills in options that older files lack (VLOG's
+        ``prior_kl_scale``).
+        """
 
 
 __getattr__ = renamed_attributes(__name__, {"OracleDQNBase": "GuidedDQNBase"}, globals())

@@ -1,28 +1,70 @@
 """What every VLOG algorithm adds to its value method, whatever the value loss (DQN, QR-DQN, CQL, BC).
 
 :class:`VLOGMixin` is the single place where the KL term and the adaptive-beta rule enter an
-algorithm: ``kl_term`` (Eq. 2's regulariser), ``update_beta`` (Eq. 3), the ``beta`` property and
-how beta and its optimizer are saved (as SB3's SAC saves ``log_ent_coef``).
+algorithm: ``kl_term`` (Eq. 2's regulariser, with the prior's step chosen by ``prior_kl_scale``),
+``update_beta`` (Eq. 3), the ``beta`` property and how beta and its optimizer are saved (as SB3's
+SAC saves ``log_ent_coef``).
+
+The prior's step (``prior_kl_scale``)
+-------------------------------------
+The prior encoder learns only through the KL term. With the paper's loss ``L_Q + beta * KL`` its
+gradient is ``beta * dKL/dtheta_prior``, and Adam's step for a gradient ``beta * g`` is
+``lr * m_g / (sqrt(v_g) + eps / beta)``: the prior runs with an effective epsilon of ``eps / beta``.
+The adaptive beta falls below 1e-8 on the maze, and with PyTorch's default ``eps=1e-8`` the prior's
+steps then shrink towards zero while the posterior and the decoder keep learning.
+
+- ``"unit"`` (the default): the regulariser's gradient is that of
+  ``beta * KL(q || sg(p)) + KL(sg(q) || p)`` (``sg`` = stop-gradient), its value the paper's
+  ``beta * KL``. The KL, the beta step (Eq. 3) and the gradients of the posterior and of the
+  decoder are exactly the paper's; the prior gets ``dKL/dtheta_prior``
+  without the factor beta. Under Adam this is the paper's update with the prior's epsilon no
+  longer divided by beta, the same step wherever ``beta * |g| >> eps``. (Separate weights on the
+  two sides of a KL are established practice, e.g. DreamerV2's KL balancing.)
+- ``"beta"``: the paper's loss as written, ``beta * KL(q || p)`` (the authors' numerics).
 """
 
 from __future__ import annotations
+
+import warnings
+from typing import Any
 
 import torch as th
 from stable_baselines3.common.type_aliases import Schedule, TensorDict
 
 from sb3_vlog.common.latent import AdaptiveBeta, DiagGaussian, gaussian_kl
 
+PRIOR_KL_SCALES = ("unit", "beta")
+"""The choices of ``prior_kl_scale``: the prior's KL gradient without beta (default), or times beta (the paper's)."""
+
+LEGACY_PRIOR_KL_SCALE = "beta"
+"""What a model saved before ``prior_kl_scale`` existed was trained with (the paper's loss)."""
+
+
+def check_prior_kl_scale(value: Any, owner: str) -> str:
+    """``value`` if it is one of :data:`PRIOR_KL_SCALES`, else a ``ValueError`` naming the choices."""
+    if value not in PRIOR_KL_SCALES:
+        raise ValueError(
+            f"{owner}: prior_kl_scale must be 'unit' (the prior's KL gradient without beta, the default) or 'beta' "
+            f"(times beta, the authors' numerics), got {value!r}."
+        )
+    return str(value)
+
+
+def _detached(dist: DiagGaussian) -> DiagGaussian:
+    return DiagGaussian(dist.mean.detach(), dist.log_std.detach())
+
 
 class VLOGMixin:
     """
     Adaptive beta and the KL term for an SB3 algorithm (mixed in before the SB3 base class).
 
-    The host sets ``beta_init`` and ``target_kl`` in its constructor and calls
+    The host sets ``beta_init``, ``target_kl`` and ``prior_kl_scale`` in its constructor and calls
     :meth:`_setup_beta` from ``_setup_model``.
     """
 
     beta_init: float
     target_kl: float | None
+    prior_kl_scale: str
     beta_coef: AdaptiveBeta
     lr_schedule: Schedule
     device: th.device
@@ -56,10 +98,36 @@ class VLOGMixin:
         """The current KL coefficient beta = exp(log_beta)."""
         return float(self.beta_coef.value)
 
-    @staticmethod
-    def kl_term(posterior: DiagGaussian, prior: DiagGaussian) -> th.Tensor:
-        """KL(q(z|x_hat) || p(z|x)), summed over the latent dims and averaged over the batch (Eq. 2)."""
-        return gaussian_kl(posterior, prior).mean()
+    def kl_term(self, posterior: DiagGaussian, prior: DiagGaussian, beta: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
+        """
+        Eq. 2's regulariser and its KL: ``KL(q(z|x_hat) || p(z|x))``, summed over the latent dims and
+        averaged over the batch, weighted by beta as ``prior_kl_scale`` says (see the module docstring).
+
+        :param posterior: q(z | x_hat)
+        :param prior: p(z | x)
+        :param beta: the KL coefficient, a constant (no gradient)
+        :return: ``(regulariser, kl)``: the term to add to the loss and the KL's value (without gradient)
+        """
+        if self.prior_kl_scale == "beta":
+            kl = gaussian_kl(posterior, prior).mean()
+            return beta * kl, kl.detach()  # the paper's beta * KL(q || p): the prior's gradient carries beta
+        # beta * KL(q || sg(p)) + KL(sg(q) || p): the posterior's gradient as the paper's, the prior's without beta;
+        # the prior side's value is taken out again, so the loss reads the paper's L_Q + beta * KL
+        kl_posterior_side = gaussian_kl(posterior, _detached(prior)).mean()
+        kl_prior_side = gaussian_kl(_detached(posterior), prior).mean()
+        return beta * kl_posterior_side + (kl_prior_side - kl_prior_side.detach()), kl_posterior_side.detach()
+
+    def _after_load(self, data: dict[str, Any] | None, overrides: dict[str, Any]) -> None:
+        """A model saved before ``prior_kl_scale`` existed was trained with the paper's loss: keep it, and say so."""
+        if data is not None and "prior_kl_scale" not in data and "prior_kl_scale" not in overrides:
+            self.prior_kl_scale = LEGACY_PRIOR_KL_SCALE
+            warnings.warn(
+                f"{type(self).__name__}: this model was saved before the prior_kl_scale option; it goes on with "
+                "prior_kl_scale='beta' (the paper's beta * KL, with which it was trained). Pass "
+                "prior_kl_scale='unit' to load() to train on with the default.",
+                UserWarning,
+                stacklevel=3,
+            )
 
     def update_beta(self, kl: th.Tensor) -> None:
         """After the main step: one step of beta towards the KL target (Eq. 3); no-op for a fixed beta."""

@@ -9,12 +9,19 @@ evaluation's index, so a run and its resumed copy see the same episodes.
 ``evaluations.npz`` keeps SB3's ``EvalCallback`` keys for the greedy episodes (``timesteps``,
 ``results``, ``ep_lengths``, ``successes``) and adds ``eps_results``, ``eps_ep_lengths``,
 ``eps_successes`` for the epsilon-greedy ones, and ``eval_wall_s``, the seconds each evaluation took.
+
+A VLOG model that acts on a sample of its prior also when greedy (the authors' protocol,
+``policy_kwargs.deterministic_latent="sample"``) has a stochastic greedy policy; the third protocol
+``"prior_mean"`` (keys ``mean_results``, ``mean_ep_lengths``, ``mean_successes``) plays its
+deterministic greedy policy, the argmax of Q at the prior's mean, to compare like with like with a
+method whose greedy policy is a deterministic argmax.
 """
 
 from __future__ import annotations
 
+import contextlib
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -31,6 +38,34 @@ EVAL_SEED_STRIDE = 1_000
 
 PROTOCOLS: tuple[str, ...] = ("greedy", "epsilon")
 """The paper's two evaluation protocols: greedy (epsilon 0) and the training epsilon."""
+
+ALL_PROTOCOLS: tuple[str, ...] = (*PROTOCOLS, "prior_mean")
+"""Every protocol: the paper's two and ``"prior_mean"``, greedy on the prior's mean (VLOG models)."""
+
+PROTOCOL_PREFIX = {"greedy": "", "epsilon": "eps_", "prior_mean": "mean_"}
+"""The prefix of each protocol's arrays in ``evaluations.npz``."""
+
+
+def eval_protocols(model: BaseAlgorithm) -> tuple[str, ...]:
+    """
+    The protocols a run evaluates: the paper's two, plus ``"prior_mean"`` for a model whose greedy
+    policy samples its latent (``deterministic_latent="sample"``), so its deterministic greedy
+    policy is measured too.
+    """
+    net = getattr(model.policy, "q_net", None)
+    return (*PROTOCOLS, "prior_mean") if getattr(net, "deterministic_latent", None) == "sample" else PROTOCOLS
+
+
+@contextlib.contextmanager
+def acting_on_prior_mean(model: BaseAlgorithm) -> Iterator[None]:
+    """Within the block, ``predict(deterministic=True)`` of a VLOG model uses the prior's mean."""
+    net: Any = model.policy.q_net
+    saved = net.deterministic_latent
+    net.deterministic_latent = "mean"
+    try:
+        yield
+    finally:
+        net.deterministic_latent = saved
 
 
 def paper_eval_freq(steps: int) -> int:
@@ -109,7 +144,8 @@ class PaperEvalCallback(BaseCallback):
     :param eval_freq: env steps between evaluations (:func:`paper_eval_freq`)
     :param seed: base seed of the evaluation envs
     :param log_path: a directory where ``evaluations.npz`` is written after each evaluation (None: not written)
-    :param protocols: which protocols to run (default both: ``"greedy"``, ``"epsilon"``)
+    :param protocols: which protocols to run (default the paper's two: ``"greedy"``, ``"epsilon"``;
+        ``"prior_mean"`` adds VLOG's greedy policy on the prior mean, see :func:`eval_protocols`)
     :param total_timesteps: the run's budget: the evaluation at the end of training runs only once
         the model has reached it (a learn() cut short, e.g. before a resume, adds none)
     :param verbose: 1 prints a line per evaluation
@@ -128,9 +164,9 @@ class PaperEvalCallback(BaseCallback):
         super().__init__(verbose)
         if eval_freq < 1:
             raise ValueError(f"eval_freq must be >= 1 env step, got {eval_freq}.")
-        unknown = set(protocols) - set(PROTOCOLS)
+        unknown = set(protocols) - set(ALL_PROTOCOLS)
         if unknown or not protocols:
-            raise ValueError(f"protocols must be a non-empty subset of {PROTOCOLS}, got {protocols}.")
+            raise ValueError(f"protocols must be a non-empty subset of {ALL_PROTOCOLS}, got {protocols}.")
         self.eval_env = eval_env
         self.eval_freq = eval_freq
         self.seed = seed
@@ -144,7 +180,7 @@ class PaperEvalCallback(BaseCallback):
         """The arrays of ``evaluations.npz``."""
         keys = ["timesteps", "eval_wall_s"]
         for protocol in self.protocols:
-            prefix = "" if protocol == "greedy" else "eps_"
+            prefix = PROTOCOL_PREFIX[protocol]
             keys += [f"{prefix}results", f"{prefix}ep_lengths", f"{prefix}successes"]
         return keys
 
@@ -155,6 +191,12 @@ class PaperEvalCallback(BaseCallback):
 
     def load_state(self, state: dict[str, Any]) -> None:
         """Continue from :meth:`state`."""
+        missing = set(self.history_keys()) - set(state["history"])
+        if missing:
+            raise ValueError(
+                f"the checkpoint's evaluation history has no {sorted(missing)}: it was evaluated with other protocols "
+                f"than {self.protocols}; resume it with the protocols of its config.json."
+            )
         self.history = {k: list(vs) for k, vs in state["history"].items()}
         self.next_eval = int(state["next_eval"])
         self._write()
@@ -186,8 +228,9 @@ class PaperEvalCallback(BaseCallback):
         seed = self.seed + self.n_evaluations * EVAL_SEED_STRIDE
         summary: dict[str, float] = {}
         for protocol in self.protocols:
-            returns, lengths, successes = evaluate_episodes(self.model, self.eval_env, seed, protocol == "greedy")
-            prefix = "" if protocol == "greedy" else "eps_"
+            with acting_on_prior_mean(self.model) if protocol == "prior_mean" else contextlib.nullcontext():
+                returns, lengths, successes = evaluate_episodes(self.model, self.eval_env, seed, protocol != "epsilon")
+            prefix = PROTOCOL_PREFIX[protocol]
             self.history[f"{prefix}results"].append(returns)
             self.history[f"{prefix}ep_lengths"].append(lengths)
             self.history[f"{prefix}successes"].append(successes)

@@ -37,7 +37,14 @@ from sb3_vlog.experiments.checkpoint import (
     set_rng_state,
     truncate_monitor_csv,
 )
-from sb3_vlog.experiments.evaluation import PaperEvalCallback, make_eval_vec_env, paper_eval_freq
+from sb3_vlog.experiments.evaluation import (
+    ALL_PROTOCOLS,
+    PROTOCOL_PREFIX,
+    PaperEvalCallback,
+    eval_protocols,
+    make_eval_vec_env,
+    paper_eval_freq,
+)
 from sb3_vlog.experiments.train_log import TrainStatsLog
 from sb3_vlog.registry import env_defaults, get_method
 
@@ -234,6 +241,11 @@ def run_experiment(
             model.load_replay_buffer(out / CHECKPOINT_DIR / "replay_buffer.pkl")
         restore_env_state(env, checkpoint_state)
         set_rng_state(model, checkpoint_state["rng"])
+    if checkpoint_state is None:
+        protocols = eval_protocols(model)
+    else:  # those the run was evaluated with (a checkpoint written before "prior_mean" existed has two)
+        history = checkpoint_state["evaluation"]["history"]
+        protocols = tuple(p for p in ALL_PROTOCOLS if f"{PROTOCOL_PREFIX[p]}results" in history)
     if out is not None and checkpoint_state is None:
         config = dict(
             env_id=env_id,
@@ -246,10 +258,13 @@ def run_experiment(
             eval_freq=freq,
             n_eval_episodes=n_eval_episodes,
             checkpoint_freq=checkpoint_freq,
+            eval_protocols=list(protocols),
         )
         (out / "config.json").write_text(json.dumps(_jsonable(config), indent=2))
 
-    evaluation = PaperEvalCallback(eval_env, freq, seed=seed + 10_000, log_path=out, total_timesteps=steps)
+    evaluation = PaperEvalCallback(
+        eval_env, freq, seed=seed + 10_000, log_path=out, protocols=protocols, total_timesteps=steps
+    )
     run_callbacks: list[BaseCallback] = [evaluation] if evaluate else []
     stats = TrainStatsLog(out / "train_stats.csv", every=max(1, min(freq, 10_000))) if out is not None else None
     if stats is not None:

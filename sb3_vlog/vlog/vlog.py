@@ -11,7 +11,7 @@ from stable_baselines3.common.type_aliases import GymEnv, Schedule
 from sb3_vlog.common.base import GuidedDQNBase, ValueTerms, document_hyperparameters
 from sb3_vlog.common.buffers import OracleReplayBufferSamples
 from sb3_vlog.common.oracle import DEFAULT_ORACLE_KEYS
-from sb3_vlog.common.vlog_core import VLOGMixin
+from sb3_vlog.common.vlog_core import VLOGMixin, check_prior_kl_scale
 from sb3_vlog.vlog.policies import MultiInputPolicy, VLOGPolicy, VLOGQNetwork
 
 
@@ -33,6 +33,13 @@ class VLOGDQN(VLOGMixin, GuidedDQNBase):
     :param beta_init: initial KL coefficient beta (1e-5)
     :param target_kl: the KL target of the adaptive beta (50 in every task of the paper);
         ``None`` keeps beta fixed at ``beta_init`` (the paper's fixed-beta runs, Fig. 6)
+    :param prior_kl_scale: how the prior encoder's gradient is weighted. ``"unit"`` (default):
+        the regulariser is ``beta * KL(q || sg(p)) + KL(sg(q) || p)``, so the prior gets ``dKL/dtheta``
+        without beta while the KL, beta's step and every other gradient are the paper's; under Adam
+        the prior's effective epsilon is then ``eps``, not ``eps / beta``, and it keeps learning when
+        the adaptive beta falls below Adam's epsilon. ``"beta"``: the paper's ``beta * KL(q || p)``
+        as the authors compute it (the prior's steps shrink once beta is below about ``eps``).
+        With ``max_grad_norm`` set, the prior's larger gradient counts in the clipped norm.
     {hyperparameters}
     :param _init_setup_model: whether to build the networks at the creation of the instance
     """
@@ -48,6 +55,7 @@ class VLOGDQN(VLOGMixin, GuidedDQNBase):
         env: GymEnv | str,
         beta_init: float = 1e-5,
         target_kl: float | None = 50.0,
+        prior_kl_scale: str = "unit",
         learning_rate: float | Schedule = 1e-4,
         buffer_size: int = 1_000_000,
         learning_starts: int = 50_000,
@@ -77,6 +85,7 @@ class VLOGDQN(VLOGMixin, GuidedDQNBase):
     ) -> None:
         self.beta_init = beta_init
         self.target_kl = target_kl
+        self.prior_kl_scale = check_prior_kl_scale(prior_kl_scale, type(self).__name__)
         super().__init__(
             policy,
             env,
@@ -119,7 +128,9 @@ class VLOGDQN(VLOGMixin, GuidedDQNBase):
     ) -> ValueTerms:
         """
         VLOG's part of the update (Eq. 2, App. B.1); :meth:`train` adds the Q regression
-        ``L = mean 0.5 * (Q(z)[a] - y)^2 + beta * KL`` and then steps beta (Eq. 3).
+        ``L = mean 0.5 * (Q(z)[a] - y)^2 + beta * KL`` and then steps beta (Eq. 3). With
+        ``prior_kl_scale="unit"`` the regulariser is ``beta * KL(q || sg(p)) + KL(sg(q) || p)``:
+        the same value of KL, the prior's gradient without beta.
         """
         beta = self.beta_coef.value  # a constant inside the main loss
         target = None
@@ -135,8 +146,8 @@ class VLOGDQN(VLOGMixin, GuidedDQNBase):
         posterior = self.q_net.posterior(data.observations)
         q_values = self.q_net.decoder(posterior.rsample())
         # KL(q(z|x_hat) || p(z|x)), summed over d_z, mean over the batch: the prior learns only through it
-        kl = self.kl_term(posterior, self.q_net.prior(data.observations))
-        return ValueTerms(q_values, target, regularizer_scale * beta * kl, {"kl": kl, "beta": beta})
+        regularizer, kl = self.kl_term(posterior, self.q_net.prior(data.observations), beta)
+        return ValueTerms(q_values, target, regularizer_scale * regularizer, {"kl": kl, "beta": beta})
 
     def _after_gradient_step(self, terms: ValueTerms) -> None:
         # Eq. 3 on the same batch: J_beta = -log_beta * (log10 KL - log10 KL_target)

@@ -71,9 +71,14 @@ def quantile_value_loss(q: th.Tensor, next_online: th.Tensor, next_target: th.Te
 VALUE_LOSSES = {VLOGDQN: dqn_value_loss, VLOGQRDQN: quantile_value_loss}
 
 
-def test_train_step_matches_the_update_rule(algo, monkeypatch: pytest.MonkeyPatch) -> None:
-    """One gradient step equals a hand-written Eq. 2 / Eq. 3 step (fixed noise, fixed batch); only the value loss differs."""
-    model = make(algo, batch_size=8, gamma=0.9, learning_rate=1e-3, beta_init=0.1)
+@pytest.mark.parametrize("prior_kl_scale", ["unit", "beta"])
+def test_train_step_matches_the_update_rule(algo, prior_kl_scale: str, monkeypatch: pytest.MonkeyPatch) -> None:
+    """
+    One gradient step equals a hand-written Eq. 2 / Eq. 3 step (fixed noise, fixed batch); only the
+    value loss differs. ``"beta"``: loss ``L_Q + beta * KL(q || p)``; ``"unit"``: the gradient of
+    ``L_Q + beta * KL(q || sg p) + KL(sg q || p)``, the logged loss still ``L_Q + beta * KL``.
+    """
+    model = make(algo, batch_size=8, gamma=0.9, learning_rate=1e-3, beta_init=0.1, prior_kl_scale=prior_kl_scale)
     data = fixed_batch(model, monkeypatch, n=8)
     data = data._replace(dones=th.tensor([[0.0], [1.0]] * 4))  # exercise the bootstrap
     monkeypatch.setattr(model.replay_buffer, "sample", lambda *args, **kwargs: data)
@@ -89,8 +94,18 @@ def test_train_step_matches_the_update_rule(algo, monkeypatch: pytest.MonkeyPatc
         next_target = target_net.decoder(z(target_net.posterior(data.next_observations)))
     post, prior = net.posterior(data.observations), net.prior(data.observations)
     q_loss = VALUE_LOSSES[type(model)](net.decoder(z(post)), next_online, next_target, data, 0.9)
-    kl = kl_divergence(Normal(post.mean, post.log_std.exp()), Normal(prior.mean, prior.log_std.exp())).sum(-1).mean()
-    loss = q_loss + log_beta.exp() * kl
+
+    def kl_of(q: Any, p: Any) -> th.Tensor:
+        return kl_divergence(Normal(q.mean, q.log_std.exp()), Normal(p.mean, p.log_std.exp())).sum(-1).mean()
+
+    def sg(dist: Any) -> Any:
+        return type(dist)(dist.mean.detach(), dist.log_std.detach())
+
+    kl = kl_of(post, prior)
+    if prior_kl_scale == "beta":
+        loss = q_loss + log_beta.exp() * kl
+    else:
+        loss = q_loss + log_beta.exp() * kl_of(post, sg(prior)) + kl_of(sg(post), prior)
     reference = th.optim.Adam(net.parameters(), lr=1e-3)
     reference.load_state_dict(copy.deepcopy(model.policy.optimizer.state_dict()))
     reference.zero_grad()
@@ -99,7 +114,8 @@ def test_train_step_matches_the_update_rule(algo, monkeypatch: pytest.MonkeyPatc
 
     model.train(gradient_steps=1, batch_size=8)
     logged = model.logger.name_to_value
-    for name, value in {"q_loss": q_loss, "kl": kl, "loss": loss, "beta": log_beta.exp()}.items():
+    paper_loss = q_loss + log_beta.exp() * kl  # the value logged under both settings
+    for name, value in {"q_loss": q_loss, "kl": kl, "loss": paper_loss, "beta": log_beta.exp()}.items():
         assert logged[f"train/{name}"] == pytest.approx(value.item(), rel=1e-5), name
     for p_model, p_ref in zip(model.q_net.parameters(), net.parameters(), strict=True):
         th.testing.assert_close(p_model, p_ref, rtol=1e-5, atol=1e-6)
@@ -116,7 +132,7 @@ def test_kl_is_torch_kl_summed_over_dims(algo, monkeypatch: pytest.MonkeyPatch) 
         post, prior = model.q_net.posterior(data.observations), model.q_net.prior(data.observations)
         q, p = Normal(post.mean, post.log_std.exp()), Normal(prior.mean, prior.log_std.exp())
         reference = kl_divergence(q, p).sum(-1).mean()
-        th.testing.assert_close(model.kl_term(post, prior), reference)
+        th.testing.assert_close(model.kl_term(post, prior, model.beta_coef.value)[1], reference)
     model.train(gradient_steps=1, batch_size=32)  # logs the KL of the batch before the step
     assert model.logger.name_to_value["train/kl"] == pytest.approx(reference.item(), rel=1e-5)
 

@@ -16,6 +16,8 @@ from sb3_vlog import VLOGDQN, AsymmetricPPO, BaselineDQN, MaskableAsymmetricPPO
 from sb3_vlog.experiments.checkpoint import checkpoint_state_path, load_checkpoint_state
 from sb3_vlog.experiments.evaluation import (
     PaperEvalCallback,
+    acting_on_prior_mean,
+    eval_protocols,
     evaluate_episodes,
     make_eval_vec_env,
     paper_eval_freq,
@@ -96,6 +98,28 @@ def test_greedy_and_epsilon_protocols_are_recorded(tmp_path: Path) -> None:
         PaperEvalCallback(vec, eval_freq=0)
     with pytest.raises(ValueError, match="protocols"):
         PaperEvalCallback(vec, eval_freq=10, protocols=("sideways",))
+
+
+def test_a_sampling_vlog_run_also_evaluates_its_greedy_policy_on_the_prior_mean(tmp_path: Path) -> None:
+    """With deterministic_latent="sample" greedy acting is stochastic: "prior_mean" is the argmax at the prior mean."""
+    sampling = {**SMALL, "policy_kwargs": {"hidden_size": 16, "deterministic_latent": "sample"}}
+    run_experiment(MAZE, "vlog", seed=0, steps=600, out_dir=tmp_path / "s", hyperparams=sampling, eval_freq=300,
+                   n_eval_episodes=3, env_kwargs=SHORT_MAZE)  # fmt: skip
+    data = np.load(tmp_path / "s" / "evaluations.npz")
+    for key in ("mean_results", "mean_ep_lengths", "mean_successes"):
+        assert data[key].shape == (2, 3), key
+    config = json.loads((tmp_path / "s" / "config.json").read_text())
+    assert config["eval_protocols"] == ["greedy", "epsilon", "prior_mean"]
+    model = VLOGDQN.load(tmp_path / "s" / "model.zip")
+    assert eval_protocols(model) == ("greedy", "epsilon", "prior_mean")
+    obs = {"observation": np.tile(model.observation_space["observation"].sample(), (64, 1))}
+    with acting_on_prior_mean(model):  # deterministic: 64 copies of one state get one action
+        assert len(set(model.predict(obs, deterministic=True)[0].tolist())) == 1
+    assert model.q_net.deterministic_latent == "sample"  # restored after the block
+    # a Baseline, or VLOG acting on its mean already, has a deterministic greedy policy: the paper's two protocols
+    run_experiment(MAZE, "baseline", seed=0, steps=300, out_dir=tmp_path / "b", hyperparams=SMALL, eval_freq=300,
+                   n_eval_episodes=2, env_kwargs=SHORT_MAZE)  # fmt: skip
+    assert "mean_results" not in np.load(tmp_path / "b" / "evaluations.npz").files
 
 
 def test_a_3000_step_maze_run_finishes_quickly(tmp_path: Path) -> None:

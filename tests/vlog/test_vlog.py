@@ -110,7 +110,7 @@ def test_q_loss_sends_no_gradient_into_the_prior() -> None:
     assert any(p.grad is not None and p.grad.abs().sum() > 0 for p in model.q_net.posterior_head.parameters())
     # ...while the KL term reaches both sides
     model.q_net.zero_grad()
-    model.kl_term(model.q_net.posterior(obs), model.q_net.prior(obs)).backward()
+    model.kl_term(model.q_net.posterior(obs), model.q_net.prior(obs), model.beta_coef.value)[0].backward()
     assert all(p.grad is not None for p in model.q_net.prior_head.parameters())
     assert all(p.grad is not None for p in model.q_net.posterior_head.parameters())
 

@@ -1,4 +1,4 @@
-"""VLOG on the paper's 10x10 maze, with the paper's MLP encoder, then the latent PCA figure.
+"""VLOG on the paper's 10x10 maze, with the paper's network (paper_policy_kwargs), then the latent PCA figure.
 
 python examples/maze.py [--steps 3000] [--out maze_example]
 """
@@ -10,7 +10,7 @@ import gymnasium as gym
 from stable_baselines3.common.evaluation import evaluate_policy
 
 import sb3_vlog.envs  # noqa: F401  (registers sb3_vlog/Maze-v0)
-from sb3_vlog import VLOGDQN, MLPEncoder
+from sb3_vlog import VLOGDQN, paper_policy_kwargs
 
 
 def main(steps: int, out: str) -> None:
@@ -19,7 +19,7 @@ def main(steps: int, out: str) -> None:
         "MultiInputPolicy",
         env,
         learning_starts=min(50_000, steps // 5),
-        policy_kwargs=dict(features_extractor_class=MLPEncoder, features_extractor_kwargs=dict(features_dim=256)),
+        policy_kwargs=paper_policy_kwargs(env),  # the 2-layer MLP encoder, hidden 256 (App. C)
         seed=0,
     )
     model.learn(steps, progress_bar=True)

@@ -7,6 +7,7 @@ from sb3_vlog.opd import OPDDQN
 from sb3_vlog.oracle_dqn import OracleDQN
 from sb3_vlog.ppo import AsymmetricPPO, MaskableAsymmetricPPO
 from sb3_vlog.qrdqn import VLOGQRDQN
+from sb3_vlog.registry import paper_policy_kwargs
 from sb3_vlog.suphx import SuphxDQN
 from sb3_vlog.version import __version__
 from sb3_vlog.vlog import VLOGDQN
@@ -25,4 +26,5 @@ __all__ = [
     "OracleObservationWrapper",
     "SuphxDQN",
     "__version__",
+    "paper_policy_kwargs",
 ]

@@ -12,6 +12,7 @@ import importlib
 from dataclasses import dataclass, field
 from typing import Any
 
+import gymnasium as gym
 from stable_baselines3.common.base_class import BaseAlgorithm
 
 from sb3_vlog.common.torch_layers import MahjongCNN, MinAtarCNN, MLPEncoder
@@ -92,3 +93,44 @@ def env_defaults(env_id: str) -> dict[str, Any]:
     if "Mahjong" in env_id:
         return {"features_extractor_class": MahjongCNN, "hidden_size": 1024}
     return {"hidden_size": 256}
+
+
+PAPER_ENVS: tuple[str, ...] = ("Maze", "MinAtar", "Mahjong")
+"""The families of the paper's benchmark envs (an env id containing one of them is a paper env)."""
+
+
+def paper_policy_kwargs(env: str | gym.Env) -> dict[str, Any]:
+    """
+    The ``policy_kwargs`` of the paper's network for one of its envs (App. C): the encoder and the
+    hidden size, as ``sb3-vlog train`` and the benchmarks use them. Without them, a model built
+    from Python gets SB3's ``CombinedExtractor`` (a flatten of every key) and hidden 256.
+
+    - Maze (``sb3_vlog/Maze-v0``): :class:`~sb3_vlog.MLPEncoder`, features 256, hidden 256
+    - MinAtar (``sb3_vlog/MinAtar-*``): :class:`~sb3_vlog.MinAtarCNN`, hidden 256
+    - Mahjong (``sb3_vlog/Mahjong-v0``): :class:`~sb3_vlog.MahjongCNN`, hidden 1024
+
+    .. code-block:: python
+
+        env = gym.make("sb3_vlog/Maze-v0")
+        model = VLOGDQN("MultiInputPolicy", env, policy_kwargs=paper_policy_kwargs(env))
+
+    :param env: an env id, or an env made by ``gymnasium.make`` (its ``spec.id`` is read)
+    :return: a new dict (add keys such as ``deterministic_latent`` to it as you like)
+    :raises ValueError: for an env that is not one of the paper's, or an env without a ``spec``
+    """
+    if isinstance(env, str):
+        env_id = env
+    else:
+        spec = getattr(env, "spec", None)
+        if spec is None:
+            raise ValueError(
+                f"paper_policy_kwargs: {type(env).__name__} has no spec (it was not made by gymnasium.make); "
+                "pass the env id instead, e.g. paper_policy_kwargs('sb3_vlog/Maze-v0')."
+            )
+        env_id = spec.id
+    if not any(family in env_id for family in PAPER_ENVS):
+        raise ValueError(
+            f"paper_policy_kwargs: {env_id!r} is not one of the paper's envs ({', '.join(PAPER_ENVS)}); "
+            "the default policy (SB3's CombinedExtractor, hidden 256) applies to it."
+        )
+    return env_defaults(env_id)

@@ -36,6 +36,29 @@ def test_paper_architecture_per_env() -> None:
     assert env_defaults("sb3_vlog/Mahjong-v0")["hidden_size"] == 1024
 
 
+def test_paper_policy_kwargs_builds_from_python_the_network_the_runner_builds() -> None:
+    import gymnasium as gym
+
+    import sb3_vlog.envs  # noqa: F401
+    from sb3_vlog import VLOGDQN, paper_policy_kwargs
+    from sb3_vlog.experiments.runner import build_model
+
+    env = gym.make("sb3_vlog/Maze-v0")
+    from_python = VLOGDQN("MultiInputPolicy", env, policy_kwargs=paper_policy_kwargs(env), seed=0)
+    from_runner = build_model("sb3_vlog/Maze-v0", "vlog", env, seed=0)
+    shapes = {k: v.shape for k, v in from_python.policy.state_dict().items()}
+    assert shapes == {k: v.shape for k, v in from_runner.policy.state_dict().items()}
+    assert type(from_python.q_net.prior_encoder).__name__ == "MLPEncoder"
+    # without it, SB3's flatten extractor: a different network
+    plain = VLOGDQN("MultiInputPolicy", env, seed=0)
+    assert type(plain.q_net.prior_encoder).__name__ == "CombinedExtractor"
+    assert paper_policy_kwargs("sb3_vlog/Mahjong-v0")["hidden_size"] == 1024
+    with pytest.raises(ValueError, match="'sb3_vlog/OracleHintBandit-v0' is not one of the paper's envs"):
+        paper_policy_kwargs("sb3_vlog/OracleHintBandit-v0")
+    with pytest.raises(ValueError, match="has no spec"):
+        paper_policy_kwargs(env.unwrapped.__class__())
+
+
 def test_run_without_out_dir_still_reports_evaluations() -> None:
     result = run_experiment(
         "sb3_vlog/OracleHintBandit-v0",

@@ -29,6 +29,7 @@ class BaselineDQN(GuidedDQNBase):
     :param env: the environment (Dict observations: executor keys + ``oracle_keys``)
     """
 
+    seed_batch_supported: ClassVar[bool] = True  # sb3_vlog.common.seed_batch.SeedBatch runs it
     policy_aliases: ClassVar[dict[str, type[DeterministicQPolicy]]] = {"MultiInputPolicy": BaselinePolicy}  # type: ignore[assignment]
     policy: DeterministicQPolicy
     q_net: DeterministicQNetwork  # type: ignore[assignment]

@@ -148,6 +148,9 @@ class GuidedDQNBase(DQN):
 
     policy: GuidedQPolicy  # type: ignore[assignment]
     policy_aliases: ClassVar[dict[str, type[GuidedQPolicy]]] = {}  # type: ignore[assignment]
+    seed_batch_supported: ClassVar[bool] = False
+    """Whether :class:`~sb3_vlog.common.seed_batch.SeedBatch` trains this class (set on the class itself:
+    a subclass that changes the update is refused until it says so)."""
 
     def __init__(
         self,
@@ -339,22 +342,34 @@ class GuidedDQNBase(DQN):
         :return: the action(s) and ``state``
         """
         actions, state = self.policy.predict(observation, state, episode_start, deterministic, action_masks=action_masks)
-        if deterministic or self.exploration_rate <= 0:
+        if deterministic:
             return actions, state
+        return self.explore(actions, action_masks), state
+
+    def explore(self, actions: np.ndarray, action_masks: np.ndarray | None = None) -> np.ndarray:
+        """
+        Epsilon-greedy on top of greedy ``actions``: each is replaced by a random (valid) action with
+        probability ``exploration_rate`` (what :meth:`predict` does with ``deterministic=False``).
+
+        :param actions: greedy actions, (n,) for a vectorized observation or () for one
+        :param action_masks: valid actions, (n_actions,) or (n, n_actions), or None
+        :return: the actions, of the same shape
+        """
+        if self.exploration_rate <= 0:
+            return actions
         # the greedy actions already have the batch shape: (n,) for a vectorized observation, () for one
         vectorized = actions.ndim > 0
         n_batch = actions.shape[0] if vectorized else 1
         explore = np.random.random_sample(n_batch) < self.exploration_rate
         if not explore.any():
-            return actions, state
+            return actions
         if action_masks is None:
             random_actions = np.array([self.action_space.sample() for _ in range(n_batch)])
         else:
             random_actions = sample_valid_actions(check_action_masks(action_masks, n_batch, self._n_actions))
         if not vectorized:
-            return np.array(random_actions[0]), state
-        actions = np.where(explore, random_actions, actions)
-        return actions, state
+            return np.array(random_actions[0])
+        return np.where(explore, random_actions, actions)
 
     def _store_transition(
         self,
@@ -435,11 +450,7 @@ class GuidedDQNBase(DQN):
 
         for _ in range(gradient_steps):
             data: OracleReplayBufferSamples = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env)  # type: ignore[assignment,union-attr]
-            with self.autocast():  # precision="bf16": the networks in bf16, their outputs and the losses in fp32
-                terms = self.value_terms(data)
-                assert terms.target is not None
-                q_loss = self.value_loss(terms, data)  # mean_batch 0.5 * (Q[a] - y)^2 (distributional methods: theirs)
-                loss = q_loss + terms.regularizer  # VLOG, Eq. 2: L = L_Q + beta * KL
+            loss, q_loss, terms = self.step_losses(data)
             self._gradient_step(loss)
             self._after_gradient_step(terms)  # VLOG, Eq. 3: the beta step
             for name, value in {"loss": loss, "q_loss": q_loss, **terms.logs}.items():
@@ -448,6 +459,23 @@ class GuidedDQNBase(DQN):
         self._n_updates += gradient_steps
         self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
         self._record_means(logs)
+
+    def step_losses(self, data: OracleReplayBufferSamples) -> tuple[th.Tensor, th.Tensor, ValueTerms]:
+        """
+        The losses of one gradient step on ``data``, under :meth:`autocast`: the terms of
+        :meth:`value_terms`, the regression :meth:`value_loss` and the total ``loss = q_loss +
+        regularizer`` (VLOG, Eq. 2: ``L = L_Q + beta * KL``). :meth:`train` and the seed batch
+        (:class:`~sb3_vlog.common.seed_batch.SeedBatch`, which runs it under ``torch.func.vmap``) both call it.
+
+        :param data: a minibatch
+        :return: ``(loss, q_loss, terms)``
+        """
+        with self.autocast():  # precision="bf16": the networks in bf16, their outputs and the losses in fp32
+            terms = self.value_terms(data)
+            assert terms.target is not None
+            q_loss = self.value_loss(terms, data)  # mean_batch 0.5 * (Q[a] - y)^2 (distributional methods: theirs)
+            loss = q_loss + terms.regularizer  # VLOG, Eq. 2: L = L_Q + beta * KL
+        return loss, q_loss, terms
 
     def autocast(self) -> contextlib.AbstractContextManager[Any]:
         """

@@ -6,7 +6,10 @@ the single place where the KL and the beta rule are computed.
 
 from __future__ import annotations
 
+import contextlib
+import contextvars
 import math
+from collections.abc import Callable, Iterator
 from typing import NamedTuple
 
 import torch as th
@@ -23,6 +26,52 @@ LOG_SIGMA_MAX = 2.0
 the bounds only act on inputs far from unit scale, where the KL would otherwise overflow."""
 
 
+NoiseSource = Callable[[th.Tensor], th.Tensor]
+"""Gives the standard-normal noise of one :meth:`DiagGaussian.rsample` call, shaped as its argument (the mean)."""
+
+_NOISE_SOURCE: contextvars.ContextVar[NoiseSource | None] = contextvars.ContextVar("latent_noise", default=None)
+
+
+@contextlib.contextmanager
+def latent_noise(source: NoiseSource) -> Iterator[None]:
+    """
+    Inside the context, :meth:`DiagGaussian.rsample` takes its noise ``eps`` from ``source(mean)``
+    instead of ``torch.randn_like(mean)``: how the seed batch (:mod:`sb3_vlog.common.seed_batch`)
+    gives each seed its own noise under ``torch.func.vmap``, and how a test gives two computations
+    the same noise. The update itself is unchanged.
+
+    :param source: called with each sample's mean, returns a tensor of its shape
+    """
+    token = _NOISE_SOURCE.set(source)
+    try:
+        yield
+    finally:
+        _NOISE_SOURCE.reset(token)
+
+
+def recorded_noise(shapes: list[tuple[int, ...]]) -> NoiseSource:
+    """A noise source that draws ``torch.randn_like`` and appends each draw's shape to ``shapes``."""
+
+    def source(mean: th.Tensor) -> th.Tensor:
+        shapes.append(tuple(mean.shape))
+        return th.randn_like(mean)
+
+    return source
+
+
+def replayed_noise(noise: list[th.Tensor]) -> NoiseSource:
+    """A noise source that hands out ``noise`` in order (one tensor per ``rsample`` call)."""
+    draws = iter(noise)
+
+    def source(mean: th.Tensor) -> th.Tensor:
+        try:
+            return next(draws)
+        except StopIteration:
+            raise RuntimeError(f"latent_noise: more rsample() calls than the {len(noise)} noise tensors given.") from None
+
+    return source
+
+
 class DiagGaussian(NamedTuple):
     """A batch of diagonal Gaussians given by mean and log standard deviation."""
 
@@ -30,8 +79,11 @@ class DiagGaussian(NamedTuple):
     log_std: th.Tensor
 
     def rsample(self) -> th.Tensor:
-        """A reparameterised sample ``mean + std * eps`` (gradients flow into both)."""
-        return self.mean + self.log_std.exp() * th.randn_like(self.mean)
+        """A reparameterised sample ``mean + std * eps`` (gradients flow into both); ``eps`` from
+        :func:`latent_noise` when it is set, else ``torch.randn_like``."""
+        source = _NOISE_SOURCE.get()
+        eps = th.randn_like(self.mean) if source is None else source(self.mean)
+        return self.mean + self.log_std.exp() * eps
 
 
 class GaussianLatentHead(nn.Module):

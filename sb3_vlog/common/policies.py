@@ -316,8 +316,8 @@ class GuidedQPolicy(BasePolicy):
             kwargs["fused"] = True
         return kwargs
 
-    def forward(self, obs: PyTorchObs, deterministic: bool = True) -> th.Tensor:
-        return self._predict(obs, deterministic=deterministic)
+    def forward(self, obs: PyTorchObs, deterministic: bool = True, action_masks: th.Tensor | None = None) -> th.Tensor:
+        return self._predict(obs, deterministic=deterministic, action_masks=action_masks)
 
     def _predict(self, obs: PyTorchObs, deterministic: bool = True, action_masks: th.Tensor | None = None) -> th.Tensor:
         q_values = apply_action_mask(self.q_net.acting_q_values(obs, deterministic), action_masks)

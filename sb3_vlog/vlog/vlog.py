@@ -44,6 +44,7 @@ class VLOGDQN(VLOGMixin, GuidedDQNBase):
     :param _init_setup_model: whether to build the networks at the creation of the instance
     """
 
+    seed_batch_supported: ClassVar[bool] = True  # sb3_vlog.common.seed_batch.SeedBatch runs it
     policy_aliases: ClassVar[dict[str, type[VLOGPolicy]]] = {"MultiInputPolicy": MultiInputPolicy}  # type: ignore[assignment]
     policy: VLOGPolicy
     q_net: VLOGQNetwork  # type: ignore[assignment]

@@ -85,7 +85,9 @@ def check_seed_batch(models: Sequence[GuidedDQNBase]) -> None:
             raise ValueError(f"SeedBatch: every model must be a {cls.__name__}, got a {type(model).__name__}.")
         for name in COMPARED_SETTINGS:
             if getattr(model, name, None) != getattr(lead, name, None):
-                raise ValueError(f"SeedBatch: the models' {name} differ ({getattr(lead, name)!r} vs {getattr(model, name)!r}).")
+                raise ValueError(
+                    f"SeedBatch: the models' {name} differ ({getattr(lead, name)!r} vs {getattr(model, name)!r})."
+                )
         if model.device != lead.device:
             raise ValueError(f"SeedBatch: the models are on different devices ({lead.device} vs {model.device}).")
     if any(isinstance(m, nn.Conv1d | nn.Conv2d | nn.Conv3d) for m in lead.policy.modules()):
@@ -175,7 +177,7 @@ def _clone_views(module: nn.Module, state_dict: dict[str, Any], prefix: str, loc
 
 
 def _stack_tree(trees: Sequence[Any]) -> Any:
-    """The K trees (minibatches, observations, noise lists) as one, each tensor stacked on a new first dim (None stays None)."""
+    """The K trees (minibatches, observations, noise) as one, each tensor stacked on a new first dim (None stays None)."""
     return tree_map(lambda *leaves: None if leaves[0] is None else th.stack(leaves), *trees)
 
 
@@ -285,7 +287,7 @@ class SeedBatch:
         self.optimizer = self._stack_optimizer([m.policy.optimizer for m in self.models], "policy.")
 
     def _setup_beta(self) -> None:
-        """VLOG: the K betas as one (K,) ``log_beta`` of an :class:`~sb3_vlog.common.latent.AdaptiveBeta` (Eq. 3, elementwise)."""
+        """VLOG: the K betas as one (K,) ``log_beta`` of an :class:`~sb3_vlog.common.latent.AdaptiveBeta` (Eq. 3)."""
         self.beta: AdaptiveBeta | None = None
         lead_beta = getattr(self.lead, "beta_coef", None)
         if not isinstance(lead_beta, AdaptiveBeta):
@@ -417,7 +419,9 @@ class SeedBatch:
             self._act_noise = self._noise_shapes(lambda: self.lead.policy._predict(obs, deterministic=deterministic))
         return self._draw(self._act_noise)
 
-    def greedy_actions(self, noise: Sequence[Sequence[th.Tensor]] | None = None, deterministic: bool = False) -> list[np.ndarray]:
+    def greedy_actions(
+        self, noise: Sequence[Sequence[th.Tensor]] | None = None, deterministic: bool = False
+    ) -> list[np.ndarray]:
         """
         The greedy action of every seed on its env's current observation, in one batched forward
         pass (VLOG: ``z ~ p(z|x)`` with ``noise[k]`` from :meth:`acting_noise`, or the
@@ -525,7 +529,14 @@ class SeedBatch:
                     new_obs, rewards, dones, infos = model.env.step(actions)
                     model.num_timesteps += 1
                     callback.update_locals(
-                        dict(actions=actions, buffer_actions=buffer_actions, new_obs=new_obs, rewards=rewards, dones=dones, infos=infos)
+                        dict(
+                            actions=actions,
+                            buffer_actions=buffer_actions,
+                            new_obs=new_obs,
+                            rewards=rewards,
+                            dones=dones,
+                            infos=infos,
+                        )
                     )
                     if not callback.on_step():
                         stopped = True

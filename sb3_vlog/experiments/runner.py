@@ -202,6 +202,72 @@ def run_experiment(
         :func:`~sb3_vlog.experiments.runner.resume_experiment`)
     :return: the run's summary
     """
+    run = _prepare_run(
+        env_id,
+        algo,
+        seed,
+        steps,
+        out_dir,
+        hyperparams,
+        env_kwargs,
+        teacher,
+        eval_freq,
+        n_eval_episodes,
+        verbose,
+        device,
+        evaluate,
+        checkpoint_freq,
+        resume,
+    )
+    remaining = steps - run.model.num_timesteps
+    if remaining > 0:
+        run.model.learn(
+            remaining,
+            callback=CallbackList([*run.callbacks, *callbacks]),
+            progress_bar=progress_bar,
+            tb_log_name=algo,
+            reset_num_timesteps=run.fresh,
+        )
+    return _finish_run(run)
+
+
+@dataclass
+class _Run:
+    """A run set up by :func:`_prepare_run`: its model, envs and callbacks, before training."""
+
+    env_id: str
+    algo: str
+    seed: int
+    steps: int
+    out: Path | None
+    model: BaseAlgorithm
+    train_env: DummyVecEnv
+    eval_env: DummyVecEnv
+    evaluation: PaperEvalCallback
+    callbacks: list[BaseCallback]
+    fresh: bool
+    start: float
+    earlier_wall_s: float
+
+
+def _prepare_run(
+    env_id: str,
+    algo: str,
+    seed: int,
+    steps: int,
+    out_dir: str | Path | None,
+    hyperparams: dict[str, Any] | None,
+    env_kwargs: dict[str, Any] | None,
+    teacher: str | None,
+    eval_freq: int | None,
+    n_eval_episodes: int,
+    verbose: int,
+    device: str,
+    evaluate: bool,
+    checkpoint_freq: int | None,
+    resume: bool,
+) -> _Run:
+    """Everything of :func:`run_experiment` before ``learn``: the run directory, config, envs, model and callbacks."""
     start = time.perf_counter()
     if steps < 1:
         raise ValueError(f"steps must be >= 1 env step, got {steps}.")
@@ -283,16 +349,33 @@ def run_experiment(
             checkpoint.next_checkpoint = checkpoint_state["next_checkpoint"]
         if stats is not None:
             stats.resume_at(model.num_timesteps)
-    remaining = steps - model.num_timesteps
-    if remaining > 0:
-        model.learn(
-            remaining,
-            callback=CallbackList([*run_callbacks, *callbacks]),
-            progress_bar=progress_bar,
-            tb_log_name=algo,
-            reset_num_timesteps=checkpoint_state is None,
-        )
+    return _Run(
+        env_id,
+        algo,
+        seed,
+        steps,
+        out,
+        model,
+        train_env,
+        eval_env,
+        evaluation,
+        run_callbacks,
+        checkpoint_state is None,
+        start,
+        earlier_wall_s,
+    )
 
+
+def _finish_run(run: _Run) -> ExperimentResult:
+    """The summary of a trained run; a completed run also writes ``model.zip`` and ``result.json``."""
+    env_id, algo, seed, steps, out, model = run.env_id, run.algo, run.seed, run.steps, run.out, run.model
+    evaluation, train_env, eval_env, start, earlier_wall_s = (
+        run.evaluation,
+        run.train_env,
+        run.eval_env,
+        run.start,
+        run.earlier_wall_s,
+    )
     timesteps = [int(t) for t in evaluation.history["timesteps"]]
     returns = evaluation.mean_curve("results")
     successes = evaluation.mean_curve("successes")
@@ -321,6 +404,95 @@ def run_experiment(
     train_env.close()
     eval_env.close()
     return result
+
+
+def run_seed_batch(
+    env_id: str,
+    algo: str,
+    seeds: Sequence[int],
+    steps: int,
+    out_dirs: Sequence[str | Path],
+    hyperparams: dict[str, Any] | None = None,
+    env_kwargs: dict[str, Any] | None = None,
+    eval_freq: int | None = None,
+    n_eval_episodes: int = 10,
+    verbose: int = 0,
+    device: str = "auto",
+    callbacks: Sequence[Sequence[BaseCallback]] = (),
+    evaluate: bool = True,
+    checkpoint_freq: int | None = None,
+    resume: bool = False,
+) -> list[ExperimentResult]:
+    """
+    Train ``algo`` on ``env_id`` for each of ``seeds`` in one process, as one
+    :class:`~sb3_vlog.common.seed_batch.SeedBatch` (the K networks stacked, one batched forward and
+    backward pass for all), each seed writing the run directory :func:`run_experiment` writes for it
+    (config, monitor, evaluations, train stats, checkpoints, model, result), loadable by its class.
+
+    Each seed's env, model and evaluation are seeded as its own run, and it draws from its own
+    random streams; its result's ``wall_time_s`` is the batch's. A checkpointed batch resumes
+    (``resume=True``) from its seeds' checkpoints, which must be at the same env step.
+
+    :param seeds: the K seeds
+    :param out_dirs: one run directory per seed
+    :param callbacks: more callbacks, one sequence per seed (e.g. progress reports)
+    :param resume: continue the K runs from their checkpoints
+    :return: one summary per seed, in order
+    :raises ValueError: for a method or settings the seed batch cannot run (one line: why), or
+        ``out_dirs`` that do not match ``seeds``
+    """
+    from sb3_vlog.common.seed_batch import SEED_BATCH_ATTR, SeedBatch, SeedStreams
+
+    algo_class = get_method(algo).algo_class
+    if not algo_class.__dict__.get(SEED_BATCH_ATTR, False):
+        raise ValueError(
+            f"--seed-batch runs vlog, vlog-no-oracle and baseline only, not {algo!r} ({algo_class.__name__} has its own "
+            "update that the batch has not been shown to reproduce); train its seeds as separate runs."
+        )
+    if len(out_dirs) != len(seeds) or len(seeds) < 1:
+        raise ValueError(f"run_seed_batch needs one out_dir per seed, got {len(seeds)} seeds and {len(out_dirs)} out_dirs.")
+    if len({str(Path(d).resolve()) for d in out_dirs}) != len(out_dirs):
+        raise ValueError("run_seed_batch: two seeds would write the same directory; give each its own out_dir.")
+    extra = list(callbacks) or [[] for _ in seeds]
+    if len(extra) != len(seeds):
+        raise ValueError(f"run_seed_batch needs one callback sequence per seed, got {len(extra)} for {len(seeds)} seeds.")
+    streams = SeedStreams(len(seeds), cuda=str(device).startswith("cuda"))
+    runs = []
+    for k, (seed, out) in enumerate(zip(seeds, out_dirs, strict=True)):
+        run = _prepare_run(
+            env_id,
+            algo,
+            seed,
+            steps,
+            out,
+            hyperparams,
+            env_kwargs,
+            None,
+            eval_freq,
+            n_eval_episodes,
+            verbose,
+            device,
+            evaluate,
+            checkpoint_freq,
+            resume,
+        )
+        streams.capture(k)  # seed k's random streams go on from here, as in its own run
+        runs.append(run)
+    at = {run.model.num_timesteps for run in runs}
+    if len(at) != 1:
+        raise ValueError(
+            f"run_seed_batch: the seeds' checkpoints are at different env steps ({sorted(at)}); resume them separately."
+        )
+    batch = SeedBatch([run.model for run in runs], streams)  # type: ignore[arg-type]
+    remaining = steps - runs[0].model.num_timesteps
+    if remaining > 0:
+        batch.learn(
+            remaining,
+            callbacks=[CallbackList([*run.callbacks, *more]) for run, more in zip(runs, extra, strict=True)],
+            tb_log_name=algo,
+            reset_num_timesteps=runs[0].fresh,
+        )
+    return [_finish_run(run) for run in runs]
 
 
 def resume_experiment(

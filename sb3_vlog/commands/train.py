@@ -46,6 +46,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
             "sb3-vlog train --env sb3_vlog/Maze-v0 --algo vlog --steps 3000",
             "sb3-vlog train --env sb3_vlog/Maze-v0 --algo vlog baseline --seeds 0 1 --jobs 2 --steps 4000000 --out runs/maze",
             "sb3-vlog train --resume runs/maze --jobs 2",
+            "sb3-vlog train --env sb3_vlog/Maze-v0 --algo vlog --seeds 0 1 2 3 --seed-batch 4 --steps 4000000",
         ],
         notes=EXIT_NOTES,
     )
@@ -102,6 +103,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     train.add_argument(
         "--jobs", type=int, default=1, metavar="N", help="parallel runs, one process each; one per core is fastest"
     )
+    train.add_argument(
+        "--seed-batch",
+        type=int,
+        default=1,
+        metavar="K",
+        help="train up to K seeds of a method in one process as one batched computation (vlog, vlog-no-oracle, "
+        "baseline; MLP encoders, fp32); each seed still writes its own run directory (see docs/performance.md)",
+    )
     add_threads(train, 1, what="each run")
     add_device(train)
     add_progress(train, True)
@@ -140,14 +149,20 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def _train(args: argparse.Namespace) -> int:
     requests = _train_requests(args)  # bad arguments: one line and exit status 2 (run_command)
-    from sb3_vlog.experiments.parallel import RunOutcome, run_in_process, run_many
+    from sb3_vlog.experiments.parallel import RunOutcome, run_batch_in_process, run_in_process, run_many, seed_batches
 
-    if len(requests) == 1 and args.jobs == 1:
-        outcomes: list[RunOutcome] = [
-            run_in_process(requests[0], threads=args.threads, progress_bar=args.progress, verbose=args.verbose)
-        ]
+    batches = seed_batches(requests, args.seed_batch) if args.seed_batch > 1 else [[i] for i in range(len(requests))]
+    if len(batches) == 1 and args.jobs == 1:
+        if len(requests) == 1:
+            outcomes: list[RunOutcome] = [
+                run_in_process(requests[0], threads=args.threads, progress_bar=args.progress, verbose=args.verbose)
+            ]
+        else:
+            outcomes = run_batch_in_process(requests, threads=args.threads)
     else:
-        outcomes = run_many(requests, jobs=args.jobs, threads=args.threads, progress_bar=args.progress)
+        outcomes = run_many(
+            requests, jobs=args.jobs, threads=args.threads, progress_bar=args.progress, seed_batch=args.seed_batch
+        )
     failed = 0
     for outcome in outcomes:
         request, result = outcome.request, outcome.result
@@ -174,6 +189,8 @@ def _train_requests(args: argparse.Namespace) -> list[RunRequest]:
 
     if args.jobs < 1 or args.threads < 1:
         raise ValueError(f"--jobs and --threads must be >= 1, got {args.jobs} and {args.threads}.")
+    if args.seed_batch < 1:
+        raise ValueError(f"--seed-batch must be >= 1 (1: one process per run), got {args.seed_batch}.")
     if args.resume is not None:
         dirs: list[Path] = []
         for given in map(Path, args.resume):
@@ -186,7 +203,11 @@ def _train_requests(args: argparse.Namespace) -> list[RunRequest]:
             raise FileNotFoundError(f"--resume: these runs have no checkpoint to continue from: {', '.join(missing)}.")
         if not dirs:
             raise ValueError(f"--resume {' '.join(args.resume)}: every run there has already finished (result.json).")
-        return [RunRequest.resume_of(d, args.device) for d in dirs]
+        resumed = [RunRequest.resume_of(d, args.device) for d in dirs]
+        if args.seed_batch > 1:
+            for algo in sorted({r.algo for r in resumed}):
+                _check_seed_batch_method(algo)
+        return resumed
     if args.env is None or args.algo is None or args.steps is None:
         raise ValueError("--env, --algo and --steps are required (or --resume DIR to continue runs).")
     if args.steps < 1:
@@ -198,6 +219,10 @@ def _train_requests(args: argparse.Namespace) -> list[RunRequest]:
     seeds = args.seeds if args.seeds is not None else [args.seed if args.seed is not None else 0]
     for algo in args.algo:
         get_method(algo)
+        if args.seed_batch > 1:
+            _check_seed_batch_method(algo)
+    if args.seed_batch > 1 and args.teacher is not None:
+        raise ValueError("--seed-batch does not run opd (a teacher): train its seeds as separate runs.")
     hyperparams = parse_assignments(args.hp)
     env_kwargs = parse_assignments(args.env_kwargs)
     if args.teacher is not None and not any(Path(p).is_file() for p in (args.teacher, f"{args.teacher}.zip")):
@@ -237,10 +262,24 @@ def _train_requests(args: argparse.Namespace) -> list[RunRequest]:
                     checkpoint_freq=args.checkpoint_freq,
                 )
             )
-    _check_runs_can_start(args.env, args.algo, env_kwargs, hyperparams, args.teacher, args.hp, args.env_kwargs)
+    _check_runs_can_start(
+        args.env, args.algo, env_kwargs, hyperparams, args.teacher, args.hp, args.env_kwargs, seed_batch=args.seed_batch > 1
+    )
     for out in replaced:  # only once the new runs are known to start: a typo never costs the old run
         _remove_run(out)
     return requests
+
+
+def _check_seed_batch_method(algo: str) -> None:
+    """:raises ValueError: in one line, when ``--seed-batch`` cannot run the method ``algo``"""
+    from sb3_vlog.common.seed_batch import SEED_BATCH_ATTR
+    from sb3_vlog.registry import get_method
+
+    if not get_method(algo).algo_class.__dict__.get(SEED_BATCH_ATTR, False):
+        raise ValueError(
+            f"--seed-batch runs vlog, vlog-no-oracle and baseline only, not {algo} (its update has not been shown to "
+            "batch the same); leave --seed-batch out for it."
+        )
 
 
 def _check_runs_can_start(
@@ -251,11 +290,13 @@ def _check_runs_can_start(
     teacher: str | None,
     hp_given: list[str] | None,
     env_kwargs_given: list[str] | None,
+    seed_batch: bool = False,
 ) -> None:
     """
     Build the env and one model per method (on the CPU, nothing trained) before any run starts or
     any old run is replaced, so a misspelt env id, ``--env-kwargs`` or ``--hp`` name or value is one
-    line and exit status 2, found once instead of by every run.
+    line and exit status 2, found once instead of by every run. With ``seed_batch``, what the seed
+    batch refuses (convolutional encoders, gradient clipping, bf16, ...) is found here too.
 
     :raises ValueError: naming the flag and the constructor's message
     """
@@ -276,9 +317,16 @@ def _check_runs_can_start(
         try:
             for algo in algos:
                 try:
-                    build_model(env_id, algo, env, seed=0, hyperparams=hyperparams, teacher=teacher, device="cpu")
+                    model = build_model(env_id, algo, env, seed=0, hyperparams=hyperparams, teacher=teacher, device="cpu")
                 except (TypeError, ValueError) as err:  # an unknown argument name, a value out of range
                     raise ValueError(f"--algo {algo} --hp {' '.join(hp_given or [])}: {err}") from None
+                if seed_batch:
+                    from sb3_vlog.common.seed_batch import check_seed_batch
+
+                    try:
+                        check_seed_batch([model])  # type: ignore[list-item]
+                    except ValueError as err:
+                        raise ValueError(f"--seed-batch with --algo {algo} on {env_id}: {err}") from None
         finally:
             env.close()
 

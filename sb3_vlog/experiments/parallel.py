@@ -24,7 +24,13 @@ from typing import Any
 
 from stable_baselines3.common.callbacks import BaseCallback
 
-from sb3_vlog.experiments.runner import ExperimentResult, resume_experiment, run_experiment
+from sb3_vlog.experiments.runner import (
+    ExperimentResult,
+    resume_experiment,
+    resume_seed_batch,
+    run_experiment,
+    run_seed_batch,
+)
 
 PROGRESS_EVERY = 1_000
 """Env steps between two progress messages of a run."""
@@ -116,15 +122,58 @@ class _ReportProgress(BaseCallback):
         return True
 
 
+def seed_batches(requests: Sequence[RunRequest], size: int) -> list[list[int]]:
+    """
+    The indices of ``requests`` grouped into seed batches of at most ``size`` runs: runs that
+    differ only in their seed (same env, method, budget, settings; fresh or resumed), in order.
+    """
+    groups: dict[str, list[int]] = {}
+    for i, r in enumerate(requests):
+        key = repr((r.env_id, r.algo, r.steps, r.hyperparams, r.env_kwargs, r.teacher, r.eval_freq, r.n_eval_episodes,
+                    r.device, r.checkpoint_freq, r.resume))  # fmt: skip
+        groups.setdefault(key, []).append(i)
+    return [members[j : j + size] for members in groups.values() for j in range(0, len(members), size)]
+
+
 def _run_one(index: int, request: RunRequest) -> ExperimentResult:
-    report = _ReportProgress(index, _progress_queue, _parent_pid) if _progress_queue is not None else None
-    result = _run(request, [report] if report is not None else [])
-    if report is not None and report.orphaned:
+    return _run_group([index], [request])[0]
+
+
+def _run_group(indices: Sequence[int], requests: Sequence[RunRequest]) -> list[ExperimentResult]:
+    """One run, or several as one seed batch, in this worker, reporting each seed's progress."""
+    reports = [_ReportProgress(i, _progress_queue, _parent_pid) for i in indices] if _progress_queue is not None else []
+    if len(requests) == 1:
+        results = [_run(requests[0], reports)]
+    else:
+        results = _run_batch(requests, [[r] for r in reports] if reports else ())
+    if any(report.orphaned for report in reports):
         # the run has closed its files; the pool's queues lead to a dead process and would block forever
         os._exit(0)
     if _progress_queue is not None:
-        _progress_queue.put((index, result.steps))
-    return result
+        for i, result in zip(indices, results, strict=True):
+            _progress_queue.put((i, result.steps))
+    return results
+
+
+def _run_batch(requests: Sequence[RunRequest], callbacks: Sequence[Sequence[BaseCallback]] = ()) -> list[ExperimentResult]:
+    """Runs that differ only in their seed (see :func:`seed_batches`), as one seed batch."""
+    first = requests[0]
+    if first.resume:
+        return resume_seed_batch([r.out_dir for r in requests], device=first.device, callbacks=callbacks)
+    return run_seed_batch(
+        first.env_id,
+        first.algo,
+        [r.seed for r in requests],
+        first.steps,
+        [r.out_dir for r in requests],
+        hyperparams=first.hyperparams,
+        env_kwargs=first.env_kwargs,
+        eval_freq=first.eval_freq,
+        n_eval_episodes=first.n_eval_episodes,
+        device=first.device,
+        callbacks=callbacks,
+        checkpoint_freq=first.checkpoint_freq,
+    )
 
 
 def _run(
@@ -186,11 +235,34 @@ def run_in_process(request: RunRequest, threads: int = 1, progress_bar: bool = T
     return outcome
 
 
+def run_batch_in_process(requests: Sequence[RunRequest], threads: int = 1) -> list[RunOutcome]:
+    """
+    Runs that differ only in their seed as one seed batch in this process; Ctrl-C stops them, each
+    keeping its last checkpoint.
+
+    :param requests: the runs (see :func:`seed_batches`)
+    :param threads: torch threads
+    """
+    import torch as th
+
+    th.set_num_threads(threads)
+    outcomes = [RunOutcome(r) for r in requests]
+    try:
+        for outcome, result in zip(outcomes, _run_batch(requests), strict=True):
+            outcome.result = result
+    except KeyboardInterrupt:
+        for outcome in outcomes:
+            outcome.error = "interrupted"
+    return outcomes
+
+
 def _raise_keyboard_interrupt(signum: int, frame: Any) -> None:
     raise KeyboardInterrupt
 
 
-def run_many(requests: Sequence[RunRequest], jobs: int = 1, threads: int = 1, progress_bar: bool = True) -> list[RunOutcome]:
+def run_many(
+    requests: Sequence[RunRequest], jobs: int = 1, threads: int = 1, progress_bar: bool = True, seed_batch: int = 1
+) -> list[RunOutcome]:
     """
     Run ``requests`` as up to ``jobs`` parallel processes, each with ``threads`` torch threads.
 
@@ -198,6 +270,8 @@ def run_many(requests: Sequence[RunRequest], jobs: int = 1, threads: int = 1, pr
     :param jobs: parallel processes (one per core is the fastest)
     :param threads: torch threads per process
     :param progress_bar: one tqdm line summing every run's env steps
+    :param seed_batch: runs that differ only in their seed go up to this many to a process, trained
+        there as one seed batch (:func:`~sb3_vlog.experiments.runner.run_seed_batch`)
     :return: one outcome per request, in order; on Ctrl-C (or ``SIGTERM``) the unfinished ones say
         ``"interrupted"``
     :raises ValueError: for ``jobs`` or ``threads`` < 1, or two runs sharing an ``out_dir``
@@ -234,18 +308,23 @@ def run_many(requests: Sequence[RunRequest], jobs: int = 1, threads: int = 1, pr
     executor = ProcessPoolExecutor(
         max_workers=jobs, mp_context=ctx, initializer=_init_worker, initargs=(progress_queue, threads)
     )
-    futures: list[Future[ExperimentResult]] = [executor.submit(_run_one, i, r) for i, r in enumerate(requests)]
+    groups = seed_batches(requests, seed_batch) if seed_batch > 1 else [[i] for i in range(len(requests))]
+    futures: list[Future[list[ExperimentResult]]] = [
+        executor.submit(_run_group, group, [requests[i] for i in group]) for group in groups
+    ]
     # SIGTERM stops the runs as Ctrl-C does (a handler can only be set from the main thread)
     on_main_thread = threading.current_thread() is threading.main_thread()
     previous_sigterm = signal.signal(signal.SIGTERM, _raise_keyboard_interrupt) if on_main_thread else None
     try:
-        for i, future in enumerate(futures):
+        for group, future in zip(groups, futures, strict=True):
             try:
-                outcomes[i].result = future.result()
+                for i, result in zip(group, future.result(), strict=True):
+                    outcomes[i].result = result
             except KeyboardInterrupt:
                 raise
             except Exception as err:
-                outcomes[i].error = f"{type(err).__name__}: {err}"
+                for i in group:
+                    outcomes[i].error = f"{type(err).__name__}: {err}"
             if bar is not None:
                 finished = sum(o.result is not None or o.error is not None for o in outcomes)
                 bar.set_description(f"{finished}/{len(requests)} runs done")
@@ -255,12 +334,14 @@ def run_many(requests: Sequence[RunRequest], jobs: int = 1, threads: int = 1, pr
         # the runs' checkpoints are swapped in whole, so stopping a worker at any point is safe
         for process in list(getattr(executor, "_processes", {}).values()):
             process.terminate()
-        for i, outcome in enumerate(outcomes):
-            if outcome.result is None and outcome.error is None:
-                if futures[i].done() and not futures[i].cancelled() and futures[i].exception() is None:
-                    outcome.result = futures[i].result()
-                else:
-                    outcome.error = "interrupted"
+        for group, future in zip(groups, futures, strict=True):
+            finished = future.done() and not future.cancelled() and future.exception() is None
+            for j, i in enumerate(group):
+                if outcomes[i].result is None and outcomes[i].error is None:
+                    if finished:
+                        outcomes[i].result = future.result()[j]
+                    else:
+                        outcomes[i].error = "interrupted"
     finally:
         if on_main_thread:
             signal.signal(signal.SIGTERM, previous_sigterm or signal.SIG_DFL)

@@ -495,6 +495,49 @@ def run_seed_batch(
     return [_finish_run(run) for run in runs]
 
 
+SEED_BATCH_SHARED = ("env_id", "algo", "steps", "hyperparams", "env_kwargs", "eval_freq", "n_eval_episodes", "checkpoint_freq")
+"""The ``config.json`` entries the runs of one seed batch share (everything but the seed)."""
+
+
+def resume_seed_batch(
+    run_dirs: Sequence[str | Path], device: str = "auto", callbacks: Sequence[Sequence[BaseCallback]] = ()
+) -> list[ExperimentResult]:
+    """
+    Continue interrupted runs as one seed batch (:func:`run_seed_batch` with ``resume=True``), with
+    the settings of their ``config.json``, which must agree but for the seed.
+
+    :raises ValueError: if the runs' settings differ (resume them separately, or in matching groups)
+    """
+    configs = []
+    for run_dir in map(Path, run_dirs):
+        path = run_dir / "config.json"
+        if not path.is_file():
+            raise FileNotFoundError(f"{run_dir} is not a run directory: {path} is missing.")
+        configs.append(json.loads(path.read_text()))
+    for config, run_dir in zip(configs[1:], run_dirs[1:], strict=True):
+        differ = [key for key in SEED_BATCH_SHARED if config.get(key) != configs[0].get(key)]
+        if differ:
+            raise ValueError(
+                f"{run_dir} and {run_dirs[0]} differ in {', '.join(differ)}: they cannot resume as one seed batch."
+            )
+    first = configs[0]
+    return run_seed_batch(
+        first["env_id"],
+        first["algo"],
+        [c["seed"] for c in configs],
+        first["steps"],
+        list(run_dirs),
+        hyperparams=first["hyperparams"],
+        env_kwargs=first["env_kwargs"],
+        eval_freq=first["eval_freq"],
+        n_eval_episodes=first["n_eval_episodes"],
+        device=device,
+        callbacks=callbacks,
+        checkpoint_freq=first["checkpoint_freq"],
+        resume=True,
+    )
+
+
 def resume_experiment(
     run_dir: str | Path, progress_bar: bool = False, device: str = "auto", callbacks: Sequence[BaseCallback] = ()
 ) -> ExperimentResult:

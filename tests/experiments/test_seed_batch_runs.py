@@ -1,0 +1,105 @@
+"""Seed-batch runs: K ordinary run directories, checkpoints that resume bit for bit, and the CLI."""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch as th
+from stable_baselines3.common.callbacks import BaseCallback
+
+from sb3_vlog import VLOGDQN, BaselineDQN
+from sb3_vlog.commands.train import RUN_FILES
+from sb3_vlog.experiments.checkpoint import load_checkpoint_state
+from sb3_vlog.experiments.runner import run_seed_batch
+
+MAZE = "sb3_vlog/Maze-v0"
+SHORT_MAZE = {"max_episode_steps": 60}
+SMALL = {"learning_starts": 200, "policy_kwargs": {"hidden_size": 32}, "target_update_interval": 200}
+CLASSES = {"vlog": VLOGDQN, "baseline": BaselineDQN}
+
+
+class StopAt(BaseCallback):
+    """Stops training at an env step, as a killed process would (mid-rollout)."""
+
+    def __init__(self, at: int) -> None:
+        super().__init__()
+        self.at = at
+
+    def _on_step(self) -> bool:
+        return self.num_timesteps < self.at
+
+
+def monitor_rows(run_dir: Path) -> list[list[str]]:
+    with open(run_dir / "monitor.csv") as f:
+        return [row[:2] for row in csv.reader(f)][2:]  # reward and length; the wall-clock column differs
+
+
+@pytest.mark.parametrize("algo", ["vlog", "baseline"])
+def test_a_resumed_seed_batch_equals_one_uninterrupted_batch(tmp_path: Path, algo: str) -> None:
+    settings = dict(
+        steps=1_200, hyperparams=SMALL, eval_freq=400, n_eval_episodes=2, checkpoint_freq=500, env_kwargs=SHORT_MAZE
+    )
+    seeds = [1, 2]
+    whole = run_seed_batch(MAZE, algo, seeds, out_dirs=[tmp_path / "whole" / str(s) for s in seeds], **settings)
+    cut_dirs = [tmp_path / "cut" / str(s) for s in seeds]
+    cut = run_seed_batch(MAZE, algo, seeds, out_dirs=cut_dirs, callbacks=[[StopAt(850)], [StopAt(850)]], **settings)
+    assert not any(r.completed for r in cut) and not any((d / "result.json").exists() for d in cut_dirs)
+    assert {load_checkpoint_state(d)["num_timesteps"] for d in cut_dirs} == {500}
+    resumed = run_seed_batch(MAZE, algo, seeds, out_dirs=cut_dirs, resume=True, **settings)
+    cls = CLASSES[algo]
+    for seed, w, r in zip(seeds, whole, resumed, strict=True):
+        assert r.completed and r.seed == seed
+        a, b = cls.load(tmp_path / "whole" / str(seed) / "model.zip"), cls.load(tmp_path / "cut" / str(seed) / "model.zip")
+        for (name, x), (_, y) in zip(a.policy.state_dict().items(), b.policy.state_dict().items(), strict=True):
+            assert th.equal(x, y), name
+        assert a.num_timesteps == b.num_timesteps == 1_200 and a._n_updates == b._n_updates
+        eval_a = np.load(tmp_path / "whole" / str(seed) / "evaluations.npz")
+        eval_b = np.load(tmp_path / "cut" / str(seed) / "evaluations.npz")
+        for key in ("timesteps", "results", "ep_lengths", "eps_results", "eps_ep_lengths"):
+            np.testing.assert_array_equal(eval_a[key], eval_b[key], err_msg=key)
+        assert r.mean_returns == w.mean_returns
+        assert monitor_rows(tmp_path / "whole" / str(seed)) == monitor_rows(tmp_path / "cut" / str(seed))
+        if algo == "vlog":
+            assert a.beta == b.beta
+    # the two seeds are two runs, not one run twice
+    one, two = (cls.load(tmp_path / "whole" / str(s) / "model.zip") for s in seeds)
+    assert not th.equal(next(iter(one.policy.parameters())), next(iter(two.policy.parameters())))
+
+
+def check_run_dir(run_dir: Path, algo: str, seed: int, steps: int) -> dict:
+    """What a finished run directory holds, whatever trained it; returns its config."""
+    for name in RUN_FILES:
+        assert (run_dir / name).is_file(), f"{run_dir} lacks {name}"
+    config = json.loads((run_dir / "config.json").read_text())
+    assert (config["algo"], config["seed"], config["steps"]) == (algo, seed, steps)
+    result = json.loads((run_dir / "result.json").read_text())
+    assert result["completed"] and result["seed"] == seed and result["steps"] == steps
+    evaluations = np.load(run_dir / "evaluations.npz")
+    assert evaluations["timesteps"][-1] == steps
+    assert len(monitor_rows(run_dir)) > 1 and (run_dir / "train_stats.csv").read_text().count("\n") > 1
+    model = CLASSES[algo].load(run_dir / "model.zip")
+    assert model.num_timesteps == steps
+    obs = model.observation_space.sample()
+    action, _ = model.predict(obs, deterministic=True)
+    assert model.action_space.contains(int(action))
+    config.pop("seed")
+    return {"config": config, "evaluations": sorted(evaluations.files), "result": sorted(result)}
+
+
+@pytest.mark.parametrize("algo", ["vlog"])
+def test_a_cli_maze_seed_batch_writes_two_ordinary_runs(tmp_path: Path, algo: str) -> None:
+    from sb3_vlog.commands import main
+
+    common = [
+        "--env", MAZE, "--algo", algo, "--steps", "3000", "--eval-episodes", "2", "--no-progress",
+        "--env-kwargs", "max_episode_steps=200", "--hp", "learning_starts=1000", "policy_kwargs.hidden_size=32",
+    ]  # fmt: skip
+    assert main(["train", *common, "--seeds", "0", "1", "--seed-batch", "2", "--out", str(tmp_path / "batch")]) == 0
+    assert main(["train", *common, "--seed", "0", "--out", str(tmp_path / "alone")]) == 0
+    alone = check_run_dir(tmp_path / "alone", algo, 0, 3000)
+    for seed in (0, 1):
+        assert check_run_dir(tmp_path / "batch" / algo / f"seed_{seed}", algo, seed, 3000) == alone

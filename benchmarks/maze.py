@@ -10,6 +10,7 @@ are still going or were cut short (up to the step they reached), and ``--resume`
     python benchmarks/maze.py --seeds 2 --steps 4000000 --algos vlog baseline vlog-no-oracle --jobs 2
     python benchmarks/maze.py --report --out runs/maze4m        # the table and figures of those runs
     python benchmarks/maze.py --resume --out runs/maze4m --jobs 2
+    python benchmarks/maze.py --seeds 8 --seed-batch 4 --jobs 2 --algos vlog baseline --out runs/maze8   # 4 seeds a process
 
 VLOG runs act on a sample of the prior, also in greedy evaluation, as the paper's authors do
 (``policy_kwargs.deterministic_latent="sample"``); ``--hp`` adds or overrides settings. A method
@@ -171,6 +172,14 @@ def main() -> None:
     parser.add_argument("--out", default="runs/maze", help="where runs and figures are written")
     parser.add_argument("--jobs", type=int, default=2, help="parallel runs, one process each (one per core)")
     parser.add_argument("--threads", type=int, default=1, help="torch threads per run")
+    parser.add_argument(
+        "--seed-batch",
+        type=int,
+        default=1,
+        metavar="K",
+        help="train up to K seeds of vlog, vlog-no-oracle or baseline in one process as one seed batch "
+        "(sb3_vlog.common.seed_batch); other methods one run per process",
+    )
     parser.add_argument("--report", action="store_true", help="only print the table and write the figures of --out")
     parser.add_argument("--resume", action="store_true", help="continue the unfinished runs below --out")
     parser.add_argument(
@@ -222,7 +231,9 @@ def main() -> None:
                         checkpoint_freq=args.checkpoint_freq,
                     )
                 )
-    outcomes = run_many(requests, jobs=args.jobs, threads=args.threads)
+    if args.seed_batch < 1:
+        parser.error(f"--seed-batch must be >= 1, got {args.seed_batch}")
+    outcomes = run_many(requests, jobs=args.jobs, threads=args.threads, seed_batch=args.seed_batch)
     for outcome in outcomes:
         if outcome.result is None:
             print(f"{outcome.request.label}: not finished ({outcome.error}); continue with --resume --out {out}")

@@ -23,6 +23,11 @@ The last line is ``vlog/dqn speed ratio: X`` (VLOGDQN's wall-clock env steps/s o
 ``--env maze`` a line ``vlog maze env steps/s: X`` follows. With ``--precision bf16`` and
 ``vlog-fp32`` a line ``vlog bf16/fp32 speed ratio: X`` comes before it.
 
+``--env maze --seed-batch K`` measures instead one seed against K seeds trained as one
+:class:`~sb3_vlog.common.seed_batch.SeedBatch` (VLOGDQN and BaselineDQN, fp32 and bf16, taking
+turns in ``--rounds`` chunks); its last line is ``vlog maze seed-batch speedup: X``, the batch's
+total env steps/s over the single run's (fp32).
+
 Usage::
 
     python benchmarks/throughput.py                      # 2,000 warm-up + 4,000 timed steps each
@@ -31,6 +36,7 @@ Usage::
     python benchmarks/throughput.py --rounds 4           # round-robin chunks on a busy machine
     python benchmarks/throughput.py --env maze --algos vlog baseline   # last line: vlog maze env steps/s: X
     python benchmarks/throughput.py --precision bf16 --algos dqn vlog vlog-fp32 --rounds 4   # VLOGDQN in bf16
+    python benchmarks/throughput.py --env maze --seed-batch 8 --rounds 4   # last line: vlog maze seed-batch speedup: X
 """
 
 from __future__ import annotations
@@ -270,7 +276,19 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         help="which to run, in this order (dqn-plain: SB3's DQN on the CNN's plain nn.Sequential; "
         "vlog-fp32: VLOGDQN in fp32 whatever --precision)",
     )
+    parser.add_argument(
+        "--seed-batch",
+        type=int,
+        default=1,
+        metavar="K",
+        help="instead: 1 seed vs K seeds as one SeedBatch (VLOGDQN and BaselineDQN, fp32 and bf16); "
+        "last line: vlog <env> seed-batch speedup: X",
+    )
     args = parser.parse_args(argv)
+    if args.seed_batch < 1:
+        parser.error(f"--seed-batch must be >= 1, got {args.seed_batch}")
+    if args.seed_batch > 1 and args.env != "maze":
+        parser.error("--seed-batch runs MLP encoders only: use it with --env maze (the MinAtar CNN is refused)")
     if args.steps < 1 or args.warmup < 1:
         parser.error(f"--steps and --warmup must be >= 1, got {args.steps} and {args.warmup}")
     if not 1 <= args.rounds <= args.steps:
@@ -280,6 +298,57 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     if args.device.startswith("cuda") and not th.cuda.is_available():
         parser.error("--device cuda was asked for but torch sees no GPU")
     return args
+
+
+SEED_BATCH_ALGOS = ("vlog", "baseline")
+"""The methods ``--seed-batch`` measures (those :class:`~sb3_vlog.common.seed_batch.SeedBatch` runs)."""
+
+
+def seed_batch_main(args: argparse.Namespace) -> dict[str, float]:
+    """
+    ``--seed-batch K``: for VLOGDQN and BaselineDQN, in fp32 and bf16, one seed (``model.learn``)
+    against K seeds as one :class:`~sb3_vlog.common.seed_batch.SeedBatch`, in this process, taking
+    turns in ``--rounds`` chunks after each one's warm-up. The batch's figure is its total env
+    steps/s (K seeds' steps). Prints one line per method and precision; the last line is
+    ``vlog maze seed-batch speedup: X`` (fp32 VLOGDQN: the precision whose learning is shown equal).
+
+    :return: the speedups (batch's total env steps/s over the single run's), by ``algo/precision``
+    """
+    from sb3_vlog.common.seed_batch import SeedBatch, SeedStreams
+
+    k = args.seed_batch
+    chunks = [len(part) for part in np.array_split(np.arange(args.steps), args.rounds)]
+    speedups: dict[str, float] = {}
+    for precision in ("fp32", "bf16"):
+        settings = argparse.Namespace(**{**vars(args), "precision": precision})
+        for algo in SEED_BATCH_ALGOS:
+            single = make_model(algo, settings)
+            streams = SeedStreams(k)
+            models = []
+            for i in range(k):
+                models.append(make_model(algo, argparse.Namespace(**{**vars(settings), "seed": args.seed + i})))
+                streams.capture(i)
+            batch = SeedBatch(models, streams, allow_bf16=True)  # type: ignore[arg-type]
+            single.learn(args.warmup)
+            batch.learn(args.warmup)
+            clock = {"single": [0.0, 0.0], "batch": [0.0, 0.0]}  # wall, process CPU seconds
+            for chunk in chunks:
+                for name, trainer in (("single", single), ("batch", batch)):
+                    started = time.perf_counter(), time.process_time()
+                    trainer.learn(chunk, reset_num_timesteps=False)  # type: ignore[attr-defined]
+                    clock[name][0] += time.perf_counter() - started[0]
+                    clock[name][1] += time.process_time() - started[1]
+            one, many = args.steps / clock["single"][0], k * args.steps / clock["batch"][0]
+            one_cpu, many_cpu = args.steps / clock["single"][1], k * args.steps / clock["batch"][1]
+            speedups[f"{algo}/{precision}"] = many / one
+            ran = single.run_precision  # type: ignore[attr-defined]
+            print(
+                f"{LABELS[algo]:<12} {precision} (runs {ran}): 1 seed {one:7.1f} env steps/s, {k} seeds batched "
+                f"{many:7.1f} in total ({many / k:.1f} per seed): speedup {many / one:.2f}; per CPU-second "
+                f"{one_cpu:.1f} vs {many_cpu:.1f}: {many_cpu / one_cpu:.2f}"
+            )
+    print(f"vlog {args.env} seed-batch speedup: {speedups['vlog/fp32']:.2f}")
+    return speedups
 
 
 def main(argv: list[str] | None = None) -> dict[str, Throughput]:
@@ -294,6 +363,13 @@ def main(argv: list[str] | None = None) -> dict[str, Throughput]:
     """
     args = parse_args(argv)
     th.set_num_threads(args.threads)
+    if args.seed_batch > 1:
+        print(
+            f"{ENV_IDS[args.env]}, device={args.device}, torch threads={args.threads}, warm-up {args.warmup:,} steps, "
+            f"timed {args.steps:,} steps per seed in {args.rounds} round(s): 1 seed vs {args.seed_batch} batched seeds"
+        )
+        seed_batch_main(args)
+        return {}
     print(
         f"{ENV_IDS[args.env]}, device={args.device}, torch threads={args.threads}, warm-up {args.warmup:,} steps, "
         f"timed {args.steps:,} steps in {args.rounds} round(s), batch 128, train_freq 4, buffer {args.buffer_size:,}, "

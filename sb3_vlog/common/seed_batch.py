@@ -41,9 +41,6 @@ from sb3_vlog.common.latent import AdaptiveBeta, latent_noise, recorded_noise, r
 from sb3_vlog.common.replay_samples import OracleReplayBufferSamples
 from sb3_vlog.common.subnormals import flush_subnormals
 
-REPARAMETRIZE = ("swap", "functional_call")
-"""The ways :class:`SeedBatch` runs the lead model's modules on each seed's slice (see ``reparametrize``)."""
-
 SEED_BATCH_ATTR = "seed_batch_supported"
 """The class attribute by which an algorithm class says the seed batch runs it (set on the class itself)."""
 
@@ -66,8 +63,10 @@ COMPARED_SETTINGS = (
 """Settings every model of a batch must share (they run in lockstep on one update)."""
 
 
-def check_seed_batch(models: Sequence[GuidedDQNBase]) -> None:
+def check_seed_batch(models: Sequence[GuidedDQNBase], allow_bf16: bool = False) -> None:
     """
+    :param allow_bf16: let models whose gradient steps run in bf16 through (for measurements only:
+        the batch's bf16 learning has not been compared with the single model's)
     :raises ValueError: in one line, naming why these models cannot train as one seed batch
     """
     if len(models) < 1:
@@ -106,7 +105,7 @@ def check_seed_batch(models: Sequence[GuidedDQNBase]) -> None:
         raise ValueError(f"SeedBatch needs gradient_steps >= 1 (seeds run in lockstep), got {lead.gradient_steps}.")
     if lead.n_envs != 1:
         raise ValueError(f"SeedBatch needs one training env per model (its seed's), got n_envs={lead.n_envs}.")
-    if lead.run_precision != "fp32":
+    if lead.run_precision != "fp32" and not allow_bf16:
         raise ValueError(
             "SeedBatch runs fp32 only: precision='bf16' under vmap has not been shown to learn as the single model does; "
             "use precision='fp32'."
@@ -192,16 +191,16 @@ class SeedBatch:
     :param models: the K models
     :param streams: each seed's random states (default: the global states now, for every seed;
         :func:`~sb3_vlog.experiments.runner.run_seed_batch` captures each right after its model is built)
-    :param reparametrize: how the lead model's modules run on each seed's slice under ``vmap``:
-        ``"swap"`` (default) sets the slices into the modules' parameter slots for the call,
-        ``"functional_call"`` uses ``torch.func.functional_call`` (the same computation, with more
-        Python overhead per call; see docs/performance.md)
+    :param allow_bf16: train models with ``precision="bf16"`` (measurements only, see :func:`check_seed_batch`)
     """
 
     def __init__(
-        self, models: Sequence[GuidedDQNBase], streams: SeedStreams | None = None, reparametrize: str = "swap"
+        self,
+        models: Sequence[GuidedDQNBase],
+        streams: SeedStreams | None = None,
+        allow_bf16: bool = False,
     ) -> None:
-        check_seed_batch(models)
+        check_seed_batch(models, allow_bf16=allow_bf16)
         self.models = list(models)
         self.n_seeds = len(self.models)
         self.lead = self.models[0]
@@ -210,14 +209,7 @@ class SeedBatch:
             for k in range(self.n_seeds):
                 streams.capture(k)
         self.streams = streams
-        if reparametrize not in REPARAMETRIZE:
-            raise ValueError(f"SeedBatch: reparametrize must be one of {REPARAMETRIZE}, got {reparametrize!r}.")
-        self.reparametrize = reparametrize
         self._module = _StepModule(self.lead)
-        self._slots: list[tuple[nn.Module, str, str]] = []
-        for name, _ in self._module.named_parameters():
-            owner, _, attr = name.rpartition(".")
-            self._slots.append((self._module.get_submodule(owner), attr, name))
         modules = [_StepModule(m) for m in self.models]
         params, buffers = stack_module_state(modules)  # type: ignore[arg-type]
         if buffers:
@@ -302,25 +294,10 @@ class SeedBatch:
         self.beta = beta
 
     # ------------------------------------------------------- batched calls
-    @contextlib.contextmanager
-    def _swapped(self, params: dict[str, th.Tensor]) -> Iterator[None]:
-        """The lead model's parameters replaced by ``params`` (under vmap: each seed's slice) for the block."""
-        saved = [sub._parameters[attr] for sub, attr, _ in self._slots]
-        for sub, attr, name in self._slots:
-            sub._parameters[attr] = params[name]  # type: ignore[assignment]
-        try:
-            yield
-        finally:
-            for (sub, attr, _), old in zip(self._slots, saved, strict=True):
-                sub._parameters[attr] = old
-
     def _call(self, module: nn.Module, prefix: str, params: dict[str, th.Tensor], args: tuple[Any, ...]) -> Any:
         """``module(*args)`` of the lead model with the (per-seed, under vmap) stacked ``params``."""
-        if self.reparametrize == "functional_call":
-            own = params if not prefix else {n[len(prefix) :]: t for n, t in params.items() if n.startswith(prefix)}
-            return functional_call(module, own, args)
-        with self._swapped(params):
-            return module(*args)
+        own = params if not prefix else {n[len(prefix) :]: t for n, t in params.items() if n.startswith(prefix)}
+        return functional_call(module, own, args)
 
     # --------------------------------------------------------------- the step
     def step(

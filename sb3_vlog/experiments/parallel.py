@@ -125,10 +125,18 @@ class _ReportProgress(BaseCallback):
 def seed_batches(requests: Sequence[RunRequest], size: int) -> list[list[int]]:
     """
     The indices of ``requests`` grouped into seed batches of at most ``size`` runs: runs that
-    differ only in their seed (same env, method, budget, settings; fresh or resumed), in order.
+    differ only in their seed (same env, method, budget, settings; fresh or resumed), in order. A
+    method the seed batch does not run (see :class:`~sb3_vlog.common.seed_batch.SeedBatch`) stays
+    one run per group (``sb3-vlog train --seed-batch`` refuses such a method before this).
     """
+    from sb3_vlog.common.seed_batch import SEED_BATCH_ATTR
+    from sb3_vlog.registry import get_method
+
     groups: dict[str, list[int]] = {}
     for i, r in enumerate(requests):
+        if not get_method(r.algo).algo_class.__dict__.get(SEED_BATCH_ATTR, False):
+            groups[f"alone {i}"] = [i]
+            continue
         key = repr((r.env_id, r.algo, r.steps, r.hyperparams, r.env_kwargs, r.teacher, r.eval_freq, r.n_eval_episodes,
                     r.device, r.checkpoint_freq, r.resume))  # fmt: skip
         groups.setdefault(key, []).append(i)

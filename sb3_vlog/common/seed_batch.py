@@ -99,7 +99,7 @@ def check_seed_batch(models: Sequence[GuidedDQNBase], allow_bf16: bool = False) 
             f"SeedBatch does not clip gradients (each seed would need its own norm): max_grad_norm={lead.max_grad_norm}; "
             "leave it None (the paper) or train the seeds as separate runs."
         )
-    if lead.train_freq.unit != TrainFrequencyUnit.STEP:
+    if lead.train_freq.unit != TrainFrequencyUnit.STEP:  # type: ignore[union-attr]
         raise ValueError("SeedBatch needs train_freq in env steps (seeds run in lockstep), not in episodes.")
     if lead.gradient_steps < 1:
         raise ValueError(f"SeedBatch needs gradient_steps >= 1 (seeds run in lockstep), got {lead.gradient_steps}.")
@@ -164,7 +164,7 @@ class _StepModule(nn.Module):
         object.__setattr__(self, "algorithm", model)  # not a submodule
 
     def forward(self, data: OracleReplayBufferSamples) -> tuple[th.Tensor, th.Tensor, dict[str, th.Tensor]]:
-        loss, q_loss, terms = self.algorithm.step_losses(data)  # type: ignore[operator]
+        loss, q_loss, terms = self.algorithm.step_losses(data)  # type: ignore[operator,union-attr]
         return loss, q_loss, terms.logs
 
 
@@ -349,12 +349,12 @@ class SeedBatch:
         own ``train()`` draws them.
         """
         model = self.models[k]
-        drawn = []
+        drawn: list[tuple[OracleReplayBufferSamples, list[th.Tensor]]] = []
         for _ in range(gradient_steps):
-            data = model.replay_buffer.sample(batch_size, env=model._vec_normalize_env)  # type: ignore[union-attr]
+            data: OracleReplayBufferSamples = model.replay_buffer.sample(batch_size, env=model._vec_normalize_env)  # type: ignore[assignment,union-attr]
             if self._train_noise is None:
                 self._train_noise = self._noise_shapes(lambda d=data: self.lead.step_losses(d))
-            drawn.append((data, self._draw(self._train_noise)))  # type: ignore[arg-type]
+            drawn.append((data, self._draw(self._train_noise)))
         return drawn
 
     def train_on(self, samples: Sequence[Sequence[tuple[OracleReplayBufferSamples, list[th.Tensor]]]]) -> None:
@@ -410,8 +410,8 @@ class SeedBatch:
             observations.append(obs)
         masks_list = [m._current_action_masks() for m in self.models]
         masks = None
-        if masks_list[0] is not None:
-            masks = th.as_tensor(np.stack(masks_list), device=self.lead.device)
+        if all(m is not None for m in masks_list):
+            masks = th.as_tensor(np.stack(masks_list), device=self.lead.device)  # type: ignore[arg-type]
         draws = [_stack_tree([list(n) for n in noise])] if noise is not None and len(noise[0]) else []
 
         def seed_act(params: dict[str, th.Tensor], obs: dict[str, th.Tensor], mask: Any, *eps: list[th.Tensor]) -> th.Tensor:
@@ -481,7 +481,7 @@ class SeedBatch:
         minibatches of the gradient steps that follow it (``[]``: none yet); None when a callback stopped.
         """
         lead = self.lead
-        n_steps = lead.train_freq.frequency
+        n_steps = lead.train_freq.frequency  # type: ignore[union-attr]  # a TrainFreq once the model is set up
         samples: list[list[tuple[OracleReplayBufferSamples, list[th.Tensor]]]] = []
         for step in range(n_steps):
             acting = lead.num_timesteps >= lead.learning_starts

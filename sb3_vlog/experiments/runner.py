@@ -483,7 +483,7 @@ def run_seed_batch(
         raise ValueError(
             f"run_seed_batch: the seeds' checkpoints are at different env steps ({sorted(at)}); resume them separately."
         )
-    batch = SeedBatch([run.model for run in runs], streams)  # type: ignore[arg-type]
+    batch = SeedBatch([run.model for run in runs], streams)  # type: ignore[arg-type,misc]
     remaining = steps - runs[0].model.num_timesteps
     if remaining > 0:
         batch.learn(
@@ -509,10 +509,10 @@ def resume_seed_batch(
     :raises ValueError: if the runs' settings differ (resume them separately, or in matching groups)
     """
     configs = []
-    for run_dir in map(Path, run_dirs):
-        path = run_dir / "config.json"
+    for given in run_dirs:
+        path = Path(given) / "config.json"
         if not path.is_file():
-            raise FileNotFoundError(f"{run_dir} is not a run directory: {path} is missing.")
+            raise FileNotFoundError(f"{given} is not a run directory: {path} is missing.")
         configs.append(json.loads(path.read_text()))
     for config, run_dir in zip(configs[1:], run_dirs[1:], strict=True):
         differ = [key for key in SEED_BATCH_SHARED if config.get(key) != configs[0].get(key)]

@@ -534,3 +534,6 @@ class SeedBatch:
             if stopped:
                 return None
         return samples
+
+
+__all__ = ["COMPARED_SETTINGS", "SEED_BATCH_ATTR", "SeedBatch", "SeedStreams", "check_seed_batch"]

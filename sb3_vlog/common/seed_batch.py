@@ -186,7 +186,9 @@ class SeedBatch:
 
     The models must be built alike (same class and settings, one env each, seeded as their own
     runs); a model loaded from a checkpoint brings its parameters, optimizer and beta states, which
-    the batch stacks. After :meth:`learn`, each model holds its seed's result (save it as usual).
+    the batch stacks. After :meth:`learn`, each model holds its seed's result: save it as usual
+    (its optimizer state is written into its own optimizer when saved); to train one seed on
+    alone, load its saved file rather than calling ``learn`` on the batched model.
 
     :param models: the K models
     :param streams: each seed's random states (default: the global states now, for every seed;

@@ -103,3 +103,26 @@ def test_a_cli_maze_seed_batch_writes_two_ordinary_runs(tmp_path: Path, algo: st
     alone = check_run_dir(tmp_path / "alone", algo, 0, 3000)
     for seed in (0, 1):
         assert check_run_dir(tmp_path / "batch" / algo / f"seed_{seed}", algo, seed, 3000) == alone
+
+
+@pytest.mark.parametrize(
+    ("extra", "message"),
+    [
+        (["--algo", "oracle"], "--seed-batch runs vlog, vlog-no-oracle and baseline only, not oracle"),
+        (
+            ["--algo", "vlog", "--hp", "max_grad_norm=10"],
+            "--seed-batch with --algo vlog on sb3_vlog/Maze-v0: SeedBatch does not clip",
+        ),
+        (["--algo", "vlog", "--seed-batch", "0"], "--seed-batch must be >= 1"),
+    ],
+)
+def test_what_the_seed_batch_cannot_run_is_one_line_before_any_run(
+    extra: list[str], message: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from sb3_vlog.commands import main
+
+    argv = ["train", "--env", MAZE, "--seeds", "0", "1", "--seed-batch", "2", "--steps", "100", "--out", str(tmp_path)]
+    assert main([*argv, *extra]) == 2
+    errors = [line for line in capsys.readouterr().err.splitlines() if line.strip()]
+    assert len(errors) == 1 and message in errors[0], errors
+    assert not any(tmp_path.iterdir())  # nothing ran

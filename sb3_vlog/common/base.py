@@ -349,7 +349,7 @@ class GuidedDQNBase(DQN):
     def explore(self, actions: np.ndarray, action_masks: np.ndarray | None = None) -> np.ndarray:
         """
         Epsilon-greedy on top of greedy ``actions``: each is replaced by a random (valid) action with
-        probability ``exploration_rate`` (what :meth:`predict` does with ``deterministic=False``).
+        probability ``exploration_rate`` (what ``predict`` does with ``deterministic=False``).
 
         :param actions: greedy actions, (n,) for a vectorized observation or () for one
         :param action_masks: valid actions, (n_actions,) or (n, n_actions), or None

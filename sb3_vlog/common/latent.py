@@ -35,7 +35,7 @@ _NOISE_SOURCE: contextvars.ContextVar[NoiseSource | None] = contextvars.ContextV
 @contextlib.contextmanager
 def latent_noise(source: NoiseSource) -> Iterator[None]:
     """
-    Inside the context, :meth:`DiagGaussian.rsample` takes its noise ``eps`` from ``source(mean)``
+    Inside the context, :meth:`~sb3_vlog.common.latent.DiagGaussian.rsample` takes its noise ``eps`` from ``source(mean)``
     instead of ``torch.randn_like(mean)``: how the seed batch (:mod:`sb3_vlog.common.seed_batch`)
     gives each seed its own noise under ``torch.func.vmap``, and how a test gives two computations
     the same noise. The update itself is unchanged.

@@ -98,3 +98,19 @@ def test_bf16_run_labels_the_precision_and_prints_its_ratio(load_script) -> None
     assert bench.make_model("vlog", parsed).precision == "bf16"
     assert bench.make_model("vlog-fp32", parsed).precision == "fp32"
     assert bench.make_model("baseline", parsed).precision == "bf16"
+
+
+def test_maze_seed_batch_run_prints_the_speedup_last() -> None:
+    args = ["--env", "maze", "--seed-batch", "2", "--steps", "16", "--warmup", "128", "--buffer-size", "500", "--rounds", "2"]
+    out = subprocess.run([sys.executable, str(SCRIPT), *args], capture_output=True, text=True, check=True, timeout=600)
+    lines = out.stdout.strip().splitlines()
+    speedups = {}
+    for line in lines[1:-1]:
+        match = re.match(r"^(VLOGDQN|BaselineDQN)\s+(fp32|bf16) \(runs \w+\): 1 seed .* speedup ([0-9.]+);", line)
+        assert match, line
+        speedups[(match.group(1), match.group(2))] = float(match.group(3))
+    assert sorted(speedups) == [("BaselineDQN", "bf16"), ("BaselineDQN", "fp32"), ("VLOGDQN", "bf16"), ("VLOGDQN", "fp32")]
+    last = re.fullmatch(r"vlog maze seed-batch speedup: ([0-9.]+)", lines[-1])
+    assert last and float(last.group(1)) == pytest.approx(speedups[("VLOGDQN", "fp32")], abs=0.006)
+    refused = subprocess.run([sys.executable, str(SCRIPT), "--seed-batch", "2"], capture_output=True, text=True, timeout=60)
+    assert refused.returncode == 2 and "MLP encoders only" in refused.stderr

@@ -64,7 +64,7 @@ HYPERPARAMETER_DOCS = """\
         run: pass the training budget, as :func:`~sb3_vlog.experiments.runner.run_experiment` does
     :param learning_starts: env steps of uniformly random actions before learning starts (50,000)
     :param batch_size: minibatch size of each gradient step (128)
-    :param tau: soft-update coefficient of the target network (1 = the paper's hard copy)
+    :param tau: soft-update coefficient of the target network, in [0, 1] as SB3 (1 = the paper's hard copy, 0 never updates it)
     :param gamma: discount factor (0.995)
     :param train_freq: update the model every ``train_freq`` steps (4)
     :param gradient_steps: gradient steps after each rollout (1)
@@ -193,7 +193,7 @@ class GuidedDQNBase(DQN):
         buffer_size = check_int("buffer_size", buffer_size, 1, owner)
         learning_starts = check_int("learning_starts", learning_starts, 0, owner)
         batch_size = check_int("batch_size", batch_size, 1, owner)
-        check_range("tau", tau, 0.0, 1.0, owner, low_open=True, hint="1 is the hard target copy of the paper.")
+        check_range("tau", tau, 0.0, 1.0, owner, hint="1 is the hard target copy of the paper, 0 never updates the target.")
         check_range("gamma", gamma, 0.0, 1.0, owner, hint="It is the discount factor.")
         if isinstance(train_freq, tuple):
             if len(train_freq) != 2 or train_freq[1] not in ("step", "episode"):

@@ -28,8 +28,8 @@ from sb3_vlog.common.oracle import DEFAULT_ORACLE_KEYS, ObservationSplit
 from sb3_vlog.common.torch_layers import DuelingDecoder, check_encoder_inputs
 
 GYM_API_HINT = (
-    "You have passed a tuple to predict() instead of a Dict observation. You are probably mixing the Gym API with "
-    "SB3's VecEnv API: `obs, info = env.reset()` (Gym) vs `obs = vec_env.reset()` (SB3 VecEnv). See "
+    "You have passed a tuple to predict() instead of a Dict observation. You are probably mixing Gym API with "
+    "SB3 VecEnv API: `obs, info = env.reset()` (Gym) vs `obs = vec_env.reset()` (SB3 VecEnv). See "
     "https://github.com/DLR-RM/stable-baselines3/issues/1694 and "
     "https://stable-baselines3.readthedocs.io/en/master/guide/vec_envs.html#vecenv-api-vs-gym-api"
 )
@@ -103,10 +103,13 @@ class GuidedQNetwork(BaseModel):
     Subclasses implement :meth:`acting_q_values`, the Q-values used to act from the observation
     keys the policy acts on, and :attr:`acting_input_keys`, the keys these read.
 
-    Differences from SB3's DQN ``q_net``: :meth:`predict` works the same way (greedy actions,
-    plus action masks), but a network is one part of its policy (its encoders and decoder are
-    built from the policy's arguments), so it cannot be saved or loaded alone: :meth:`save` and
-    :meth:`load` raise and say to save the policy or the model instead.
+    As SB3's DQN ``q_net``, a network is a standalone policy: :meth:`predict` gives greedy
+    actions (plus action masks), and SB3's ``save`` / ``load`` (``q_net.save(path)``,
+    ``type(q_net).load(path)``) write and rebuild it alone. Its constructor takes built modules
+    (encoders, decoder), so the saved constructor arguments hold these modules pickled whole, and
+    ``load`` unpickles them (as SB3's ``BaseModel.load``, with ``torch.load(weights_only=False)``):
+    load only files you trust. The loaded network acts and can be trained, but has no target
+    network or optimizer (those belong to the policy: save the policy or the model to keep them).
     """
 
     @abstractmethod
@@ -154,32 +157,6 @@ class GuidedQNetwork(BaseModel):
             actions = apply_action_mask(self.acting_q_values(obs_tensor, deterministic), masks).argmax(dim=1)
         out = actions.cpu().numpy()
         return (out if vectorized else out.squeeze(axis=0)), state
-
-    def save(self, path: str) -> None:
-        """
-        Not available: unlike SB3's DQN ``q_net``, this network is one part of its policy and cannot
-        be rebuilt alone. Save the policy (``model.policy.save(path)``, loaded with the policy class's
-        ``load``) or the model (``model.save(path)``).
-
-        :raises NotImplementedError: always
-        """
-        raise NotImplementedError(
-            f"{type(self).__name__}.save: a q_net is one part of its policy (its encoders and decoder are built from the "
-            "policy's arguments) and cannot be rebuilt from its file alone. Save the policy (model.policy.save(path), "
-            "then PolicyClass.load(path)) or the whole model (model.save(path), then AlgorithmClass.load(path))."
-        )
-
-    @classmethod
-    def load(cls, path: Any, device: th.device | str = "auto") -> BaseModel:  # type: ignore[override]
-        """
-        Not available, see :meth:`save`.
-
-        :raises NotImplementedError: always
-        """
-        raise NotImplementedError(
-            f"{cls.__name__}.load: a q_net cannot be loaded alone; load the policy (PolicyClass.load(path)) or the model "
-            "(AlgorithmClass.load(path)) and use its q_net."
-        )
 
     def encode(self, obs: PyTorchObs, keys: tuple[str, ...], encoder: BaseFeaturesExtractor) -> th.Tensor:
         """Preprocess the ``keys`` of ``obs`` (SB3's ``preprocess_obs``) and run ``encoder`` on them."""
@@ -459,8 +436,22 @@ class DeterministicQNetwork(GuidedQNetwork):
         self.input_keys = input_keys
         self.gated_keys = gated_keys
         self.encoder = encoder
+        self.hidden_size = hidden_size
         self.latent = DeterministicLatentHead(encoder.features_dim, hidden_size)
         self.decoder = decoder
+
+    def _get_constructor_parameters(self) -> dict[str, Any]:
+        # what SB3's save() stores to rebuild the network alone (the modules pickled whole, see GuidedQNetwork)
+        return dict(
+            observation_space=self.observation_space,
+            action_space=self.action_space,
+            input_keys=self.input_keys,
+            encoder=self.encoder,
+            hidden_size=self.hidden_size,
+            decoder=self.decoder,
+            gated_keys=self.gated_keys,
+            normalize_images=self.normalize_images,
+        )
 
     def q_values(self, obs: PyTorchObs, gates: dict[str, th.Tensor] | None = None) -> th.Tensor:
         """

@@ -26,6 +26,7 @@ steps then shrink towards zero while the posterior and the decoder keep learning
 from __future__ import annotations
 
 import warnings
+from contextvars import ContextVar
 from typing import Any
 
 import torch as th
@@ -48,6 +49,10 @@ def check_prior_kl_scale(value: Any, owner: str) -> str:
             f"(times beta, the authors' numerics), got {value!r}."
         )
     return str(value)
+
+
+_LOADING_SAVED_MODEL: ContextVar[bool] = ContextVar("sb3_vlog_loading_saved_model", default=False)
+"""True while :meth:`VLOGMixin.load` rebuilds a model, whose beta may change kind (see :meth:`VLOGMixin.set_parameters`)."""
 
 
 def _detached(dist: DiagGaussian) -> DiagGaussian:
@@ -73,6 +78,15 @@ class VLOGMixin:
         """Build ``beta_coef``, the :class:`~sb3_vlog.common.latent.AdaptiveBeta` of ``beta_init`` and ``target_kl``."""
         self.beta_coef = AdaptiveBeta(self.beta_init, self.target_kl, learning_rate=self.lr_schedule(1), device=self.device)
 
+    @classmethod
+    def load(cls, *args: Any, **kwargs: Any) -> Any:
+        """The host's ``load``, during which beta may change kind (see :meth:`set_parameters`)."""
+        token = _LOADING_SAVED_MODEL.set(True)
+        try:
+            return super().load(*args, **kwargs)  # type: ignore[misc]
+        finally:
+            _LOADING_SAVED_MODEL.reset(token)
+
     def set_parameters(
         self,
         load_path_or_dict: str | TensorDict,
@@ -80,11 +94,13 @@ class VLOGMixin:
         device: th.device | str = "auto",
     ) -> None:
         """
-        SB3's ``set_parameters``, where beta may change kind on load: a save with an adaptive beta
-        loaded with ``target_kl=None`` keeps its beta and drops beta's optimizer state; a save with
-        a fixed beta loaded with a ``target_kl`` starts beta's optimizer afresh.
+        SB3's ``set_parameters``. Only while :meth:`load` rebuilds a saved model may beta change
+        kind: a save with an adaptive beta loaded with ``target_kl=None`` keeps its beta and drops
+        beta's optimizer state; a save with a fixed beta loaded with a ``target_kl`` starts beta's
+        optimizer afresh. Called directly, it is SB3's: with ``exact_match=True`` a missing or
+        extra object (e.g. ``beta_coef.optimizer``) raises ``ValueError``.
         """
-        if isinstance(load_path_or_dict, dict):
+        if isinstance(load_path_or_dict, dict) and _LOADING_SAVED_MODEL.get():
             params: TensorDict = dict(load_path_or_dict)
             if self.beta_coef.optimizer is None:
                 params.pop("beta_coef.optimizer", None)

@@ -61,8 +61,26 @@ class VLOGQNetwork(GuidedQNetwork):
         self.posterior_encoder = posterior_encoder
         self.prior_head = GaussianLatentHead(prior_encoder.features_dim, hidden_size, latent_dim)
         self.posterior_head = GaussianLatentHead(posterior_encoder.features_dim, hidden_size, latent_dim)
+        self.hidden_size = hidden_size
+        self.latent_dim = latent_dim
         self.decoder = decoder
         self.deterministic_latent = deterministic_latent
+
+    def _get_constructor_parameters(self) -> dict[str, Any]:
+        # what SB3's save() stores to rebuild the network alone (the modules pickled whole, see GuidedQNetwork)
+        return dict(
+            observation_space=self.observation_space,
+            action_space=self.action_space,
+            prior_keys=self.prior_keys,
+            posterior_keys=self.posterior_keys,
+            prior_encoder=self.prior_encoder,
+            posterior_encoder=self.posterior_encoder,
+            hidden_size=self.hidden_size,
+            latent_dim=self.latent_dim,
+            decoder=self.decoder,
+            deterministic_latent=self.deterministic_latent,
+            normalize_images=self.normalize_images,
+        )
 
     @property
     def acting_input_keys(self) -> tuple[str, ...]:

@@ -98,7 +98,7 @@ def test_beta_overflow_is_caught() -> None:
         (dict(learning_starts=-1), "learning_starts must be an integer >= 0"),
         (dict(learning_rate=0.0), "learning_rate must be > 0"),
         (dict(learning_rate=float("inf")), "learning_rate must be > 0"),
-        (dict(tau=0.0), r"tau must be in \(0, 1\]"),
+        (dict(tau=-0.1), r"tau must be in \[0, 1\]"),
         (dict(train_freq=0), "train_freq must be an integer >= 1"),
         (dict(train_freq=(4, "hour")), "train_freq must be an int or"),
         (dict(gradient_steps=0), r"gradient_steps must be an integer >= 1 \(or -1\)"),

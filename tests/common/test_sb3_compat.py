@@ -151,16 +151,75 @@ def test_q_net_predict_like_sb3(cls: type) -> None:
     assert (model.q_net_target.predict(obs, action_masks=np.tile(mask, (6, 1)))[0] == 1).all()
 
 
-def test_q_net_save_refuses_clearly_and_the_policy_saves(tmp_path: Path) -> None:
+@pytest.mark.parametrize("cls", ALGOS, ids=lambda c: c.__name__)
+def test_q_net_saves_and_loads_alone_like_sb3(cls: type, tmp_path: Path) -> None:
+    # SB3's test_save_load_q_net: random weights, predict, q_net.save, QNetClass.load, same weights and actions
+    model = cls("MultiInputPolicy", OracleHintBandit(**TOY), policy_kwargs=_policy_kwargs(cls), seed=0)
+    q_net = model.q_net
+    q_net.load_state_dict({name: th.rand_like(value) for name, value in q_net.state_dict().items()})
+    params = {name: value.clone() for name, value in q_net.state_dict().items()}
+    rng = np.random.default_rng(2)
+    obs = {
+        "observation": rng.normal(size=(10, 8)).astype(np.float32),
+        "oracle": np.eye(4, dtype=np.float32)[rng.integers(4, size=10)],
+    }
+    selected, _ = q_net.predict(obs, deterministic=True)
+    q_net.save(tmp_path / "q_net.pkl")
+    loaded = type(q_net).load(tmp_path / "q_net.pkl")
+    assert type(loaded) is type(q_net) and loaded is not q_net
+    assert loaded.state_dict().keys() == params.keys()
+    for name, value in loaded.state_dict().items():
+        th.testing.assert_close(value, params[name])
+    np.testing.assert_array_equal(loaded.predict(obs, deterministic=True)[0], selected)
+
+
+def test_policy_saves_and_loads_alone(tmp_path: Path) -> None:
     model = VLOGDQN("MultiInputPolicy", OracleHintBandit(**TOY), policy_kwargs=dict(hidden_size=16), seed=0)
-    with pytest.raises(NotImplementedError, match=r"model.policy.save"):
-        model.q_net.save(str(tmp_path / "q.pt"))
-    with pytest.raises(NotImplementedError, match="cannot be loaded alone"):
-        type(model.q_net).load(str(tmp_path / "q.pt"))
     model.policy.save(str(tmp_path / "policy.pt"))
     policy = VLOGPolicy.load(str(tmp_path / "policy.pt"))
     obs = {"observation": np.random.default_rng(1).normal(size=(5, 8)).astype(np.float32)}
     np.testing.assert_array_equal(policy.predict(obs, deterministic=True)[0], model.predict(obs, deterministic=True)[0])
+
+
+@pytest.mark.parametrize("cls", ALGOS, ids=lambda c: c.__name__)
+def test_tau_zero_is_accepted_and_freezes_the_target(cls: type) -> None:
+    # SB3 accepts tau in [0, 1]; with 0 the polyak update leaves the target network as it was
+    model = cls(
+        "MultiInputPolicy",
+        OracleHintBandit(**TOY),
+        tau=0.0,
+        target_update_interval=1,
+        policy_kwargs=_policy_kwargs(cls),
+        **SMALL,
+    )
+    before = [p.detach().clone() for p in model.q_net_target.parameters()]
+    online = [p.detach().clone() for p in model.q_net.parameters()]
+    model.learn(60)
+    assert any(not th.equal(a, b) for a, b in zip(online, model.q_net.parameters(), strict=True))
+    for a, b in zip(before, model.q_net_target.parameters(), strict=True):
+        th.testing.assert_close(a, b, rtol=0, atol=0)
+    for bad in (-0.1, 1.5):
+        with pytest.raises(ValueError, match=r"tau must be in \[0, 1\]"):
+            cls("MultiInputPolicy", OracleHintBandit(**TOY), tau=bad, policy_kwargs=_policy_kwargs(cls))
+
+
+@pytest.mark.parametrize("cls", [VLOGDQN, VLOGQRDQN], ids=lambda c: c.__name__)
+def test_set_parameters_exact_match_refuses_a_missing_object(cls: type, tmp_path: Path) -> None:
+    # SB3's test_set_parameters: the last object (here beta's optimizer) left out, with exact_match=True
+    model = cls("MultiInputPolicy", OracleHintBandit(**TOY), policy_kwargs=_policy_kwargs(cls), seed=0)
+    params = model.get_parameters()
+    assert list(params)[-1] == "beta_coef.optimizer"
+    missing = {k: v for k, v in list(params.items())[:-1]}
+    with pytest.raises(ValueError, match="Names of parameters do not match"):
+        model.set_parameters(missing, exact_match=True)
+    model.set_parameters(missing, exact_match=False)
+    # load() still lets beta change kind: fixed -> adaptive starts beta's optimizer afresh, and back
+    fixed = cls("MultiInputPolicy", OracleHintBandit(**TOY), policy_kwargs=_policy_kwargs(cls), target_kl=None, seed=0)
+    fixed.save(tmp_path / "fixed.zip")
+    adaptive = cls.load(tmp_path / "fixed.zip", target_kl=0.1)
+    assert adaptive.beta_coef.optimizer is not None and adaptive.beta == pytest.approx(fixed.beta)
+    model.save(tmp_path / "adaptive.zip")
+    assert cls.load(tmp_path / "adaptive.zip", target_kl=None).beta_coef.optimizer is None
 
 
 def test_predict_with_gym_reset_tuple_gets_sb3_hint() -> None:
@@ -168,7 +227,7 @@ def test_predict_with_gym_reset_tuple_gets_sb3_hint() -> None:
     model = VLOGDQN("MultiInputPolicy", env, policy_kwargs=dict(hidden_size=16))
     reset = env.reset(seed=0)
     for predict in (model.predict, model.policy.predict, model.q_net.predict):
-        with pytest.raises(ValueError, match="mixing the Gym API"):
+        with pytest.raises(ValueError, match="mixing Gym API"):
             predict(reset)  # type: ignore[operator]
 
 

@@ -14,6 +14,7 @@ import contextlib
 import io
 import json
 import pathlib
+from collections.abc import Iterable
 from typing import Any, ClassVar, NamedTuple, TypeVar
 
 import numpy as np
@@ -44,6 +45,7 @@ from sb3_vlog.common.save_util import (
     class_path,
     policy_kwargs_differences,
     read_saved_data,
+    save_model_atomically,
 )
 from sb3_vlog.common.subnormals import check_flush_denormal, flush_subnormals
 from sb3_vlog.common.td import double_dqn_target
@@ -518,6 +520,22 @@ class GuidedDQNBase(DQN):
 
     def _excluded_save_params(self) -> list[str]:
         return [*super()._excluded_save_params(), "_last_action_masks", "split", "_run_precision"]
+
+    def save(
+        self,
+        path: str | pathlib.Path | io.BufferedIOBase,
+        exclude: Iterable[str] | None = None,
+        include: Iterable[str] | None = None,
+    ) -> None:
+        """
+        SB3's ``save``, atomic for a path: the zip is written to a temporary file beside ``path`` and
+        renamed over it, so a failed save (e.g. a full disk) leaves the previous file loadable.
+
+        :param path: the file (``"model"`` is saved as ``model.zip``, as SB3), or an open binary file
+        :param exclude: attributes not to save, besides the default ones
+        :param include: attributes to save even if excluded by default
+        """
+        save_model_atomically(lambda file: super(GuidedDQNBase, self).save(file, exclude, include), path)
 
     legacy_policy_module: ClassVar[str | None] = None
     """The module of the default policy in files saved before sb3_vlog stored the saving class, when it moved since."""

@@ -1,9 +1,10 @@
-"""What a saved model says about itself, read before SB3's ``load`` rebuilds it.
+"""What a saved model says about itself, read before SB3's ``load`` rebuilds it, and how it is written.
 
 Every sb3_vlog algorithm saves its own class under :data:`SAVED_CLASS_KEY` (``"module:QualName"``,
 a plain JSON string of the zip's ``data`` entry). ``load`` reads it first, so a zip saved by another
 class (another sb3_vlog method, or SB3's DQN) is refused with an error naming both classes, before
-any of its pickled entries is unpickled.
+any of its pickled entries is unpickled. ``save`` writes a temporary file and renames it over the
+old one (:func:`save_model_atomically`), so a failed save leaves the previous file loadable.
 
 .. warning::
 
@@ -18,8 +19,11 @@ import io
 import json
 import os
 import pathlib
+import tempfile
+import warnings
 import zipfile
-from typing import Any
+from collections.abc import Callable
+from typing import Any, BinaryIO
 
 SAVED_CLASS_KEY = "sb3_vlog_class"
 """The entry of a saved model's ``data`` that names the algorithm class that saved it."""
@@ -151,3 +155,72 @@ def policy_kwargs_differences(given: dict[str, Any], stored: dict[str, Any]) -> 
         for key in sorted(set(a) | set(b), key=str)
         if a.get(key, ...) != b.get(key, ...)
     ]
+
+
+def _new_file_mode(path: pathlib.Path) -> int:
+    """The permissions a file written at ``path`` gets: those of the file it replaces, else the umask's default."""
+    try:
+        return path.stat().st_mode & 0o777
+    except FileNotFoundError:
+        umask = os.umask(0)
+        os.umask(umask)
+        return 0o666 & ~umask
+
+
+def replace_atomically(path: str | os.PathLike[str], write: Callable[[BinaryIO], None]) -> pathlib.Path:
+    """
+    Write a file through ``write`` into a temporary file beside ``path``, then rename it over
+    ``path``: a reader sees the old file or the new one, never a part, and a write that fails (a
+    full disk, a file-size limit, an exception in ``write``) leaves the old file as it was and no
+    temporary file behind.
+
+    :param path: the file to write (its folder is created if needed)
+    :param write: writes the content into the open binary file it is given
+    :return: ``path``
+    """
+    target = pathlib.Path(path)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp_name = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.", suffix=".tmp")
+    tmp = pathlib.Path(tmp_name)
+    try:
+        with os.fdopen(fd, "w+b") as file:
+            write(file)
+            file.flush()
+            os.fsync(file.fileno())
+        os.chmod(tmp, _new_file_mode(target))
+        os.replace(tmp, target)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    return target
+
+
+def write_json(path: str | os.PathLike[str], value: Any) -> pathlib.Path:
+    """Write ``value`` as indented JSON to ``path``, atomically (see :func:`replace_atomically`)."""
+    text = json.dumps(value, indent=2).encode()
+
+    def write(file: BinaryIO) -> None:
+        file.write(text)
+
+    return replace_atomically(path, write)
+
+
+def save_model_atomically(save: Callable[[BinaryIO], None], path: str | os.PathLike[str] | io.BufferedIOBase) -> None:
+    """
+    SB3's ``save`` of a model, made atomic for a path (see :func:`replace_atomically`): SB3 writes
+    ``path`` in place, so a failed save (a full disk) destroyed the previous file.
+
+    :param save: SB3's ``save`` of the model, bound to its ``exclude`` / ``include`` arguments
+    :param path: where to save, as SB3's ``save`` takes it (``"model"`` is written as ``model.zip``);
+        an open file is written directly
+    """
+    if isinstance(path, io.IOBase):
+        save(path)  # type: ignore[arg-type]
+        return
+    target = pathlib.Path(path)
+    if target.suffix == "":
+        target = pathlib.Path(f"{target}.zip")  # as SB3's save
+    if target.is_dir():
+        warnings.warn(f"Path '{target}' is a folder. Will save instead to {target}_2", stacklevel=3)  # as SB3
+        target = pathlib.Path(f"{target}_2")
+    replace_atomically(target, save)

@@ -9,7 +9,10 @@ surrogate from the actor's log-probabilities.
 
 from __future__ import annotations
 
+import io
+import pathlib
 import warnings
+from collections.abc import Iterable
 from typing import Any, ClassVar, TypeVar
 
 from sb3_contrib import MaskablePPO
@@ -20,6 +23,7 @@ from stable_baselines3.common.type_aliases import GymEnv
 
 from sb3_vlog.common.masking import is_masking_supported
 from sb3_vlog.common.oracle import DEFAULT_ORACLE_KEYS, ObservationSplit, normalize_oracle_keys
+from sb3_vlog.common.save_util import save_model_atomically
 from sb3_vlog.common.subnormals import check_flush_denormal, flush_subnormals
 from sb3_vlog.ppo.policies import (
     AsymmetricActorCriticPolicy,
@@ -83,6 +87,15 @@ class AsymmetricOnPolicyMixin(OnPolicyAlgorithm):
 
     def _excluded_save_params(self) -> list[str]:
         return [*super()._excluded_save_params(), "split"]
+
+    def save(
+        self,
+        path: str | pathlib.Path | io.BufferedIOBase,
+        exclude: Iterable[str] | None = None,
+        include: Iterable[str] | None = None,
+    ) -> None:
+        """SB3's ``save``, atomic for a path (see :func:`~sb3_vlog.common.save_util.save_model_atomically`)."""
+        save_model_atomically(lambda file: super(AsymmetricOnPolicyMixin, self).save(file, exclude, include), path)
 
 
 class AsymmetricPPO(AsymmetricOnPolicyMixin, PPO):

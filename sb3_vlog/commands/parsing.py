@@ -160,9 +160,11 @@ def add_verbose(parser: argparse.ArgumentParser) -> argparse.Action:
     )
 
 
-def add_eval_episodes(parser: argparse.ArgumentParser, help: str, dest: str = "eval_episodes") -> argparse.Action:
+def add_eval_episodes(
+    parser: argparse.ArgumentParser, help: str, dest: str = "eval_episodes", default: int | None = 10
+) -> argparse.Action:
     """``--eval-episodes N``: episodes per evaluation (old spelling ``--n-eval-episodes``)."""
-    return parser.add_argument("--eval-episodes", type=int, default=10, dest=dest, metavar="N", help=help)
+    return parser.add_argument("--eval-episodes", type=int, default=default, dest=dest, metavar="N", help=help)
 
 
 def add_env(parser: argparse.ArgumentParser, help: str, dest: str = "env") -> argparse.Action:

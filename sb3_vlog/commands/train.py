@@ -59,7 +59,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     add_seed(train, None, help="one seed (default: 0); --seeds runs several")
     train.add_argument("--seeds", type=int, nargs="+", default=None, metavar="SEED", help="several seeds, e.g. 0 1 2")
-    train.add_argument("--steps", type=int, help="training budget in env steps, >= 1 (needed unless --resume)")
+    train.add_argument(
+        "--steps",
+        type=int,
+        help="training budget in env steps, >= 1 (needed unless --resume; with --resume: extend the unfinished runs' "
+        "budget to this many env steps)",
+    )
     train.add_argument("--teacher", default=None, metavar="PATH", help="path of a trained OracleDQN model .zip (opd only)")
     train.add_argument(
         "--out",
@@ -91,7 +96,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         metavar="STEPS",
         help="env steps between evaluations (default: max(steps/200, 5000))",
     )
-    add_eval_episodes(train, help="greedy and epsilon-greedy episodes per evaluation")
+    add_eval_episodes(train, help="greedy and epsilon-greedy episodes per evaluation (default: 10)", default=None)
     train.add_argument(
         "--checkpoint-freq",
         type=int,
@@ -168,34 +173,27 @@ def _train(args: argparse.Namespace) -> int:
 
 def _train_requests(args: argparse.Namespace) -> list[RunRequest]:
     """The runs a ``train`` command asks for, checked before anything runs."""
-    from sb3_vlog.experiments.checkpoint import has_checkpoint
     from sb3_vlog.experiments.parallel import RunRequest
+    from sb3_vlog.experiments.run_lock import check_not_locked
     from sb3_vlog.registry import get_method
 
     if args.jobs < 1 or args.threads < 1:
         raise ValueError(f"--jobs and --threads must be >= 1, got {args.jobs} and {args.threads}.")
     if args.resume is not None:
-        dirs: list[Path] = []
-        for given in map(Path, args.resume):
-            found = [given] if (given / "config.json").is_file() else sorted(p.parent for p in given.rglob("config.json"))
-            if not found:
-                raise FileNotFoundError(f"--resume {given}: no run directory (config.json) there or below.")
-            dirs += [d for d in found if not (d / "result.json").is_file()]
-        missing = [str(d) for d in dirs if not has_checkpoint(d)]
-        if missing:
-            raise FileNotFoundError(f"--resume: these runs have no checkpoint to continue from: {', '.join(missing)}.")
-        if not dirs:
-            raise ValueError(f"--resume {' '.join(args.resume)}: every run there has already finished (result.json).")
-        return [RunRequest.resume_of(d, args.device) for d in dirs]
+        return _resume_requests(args)
     if args.env is None or args.algo is None or args.steps is None:
         raise ValueError("--env, --algo and --steps are required (or --resume DIR to continue runs).")
     if args.steps < 1:
         raise ValueError(f"--steps must be >= 1 env step, got {args.steps}.")
+    if args.eval_episodes is None:
+        args.eval_episodes = DEFAULT_EVAL_EPISODES
     if args.eval_episodes < 1:
         raise ValueError(f"--eval-episodes must be >= 1, got {args.eval_episodes}.")
     if args.seed is not None and args.seeds is not None:
         raise ValueError("give --seed or --seeds, not both.")
     seeds = args.seeds if args.seeds is not None else [args.seed if args.seed is not None else 0]
+    for seed in seeds:
+        _check_arguments(seed, args.device, "--seed")
     for algo in args.algo:
         get_method(algo)
     hyperparams = parse_assignments(args.hp)
@@ -213,6 +211,7 @@ def _train_requests(args: argparse.Namespace) -> list[RunRequest]:
                 parent = Path(args.out) if args.out is not None else Path("runs") / args.env.replace("/", "_")
                 out = parent / algo / f"seed_{seed}"
             if out.exists() and any(out.iterdir()):
+                check_not_locked(out)  # a run going on there: name it, whatever the other flags say
                 if not args.overwrite:
                     raise FileExistsError(
                         f"{out} already holds a run: pass --overwrite to replace it, --resume {out} to continue it, "
@@ -241,6 +240,114 @@ def _train_requests(args: argparse.Namespace) -> list[RunRequest]:
     for out in replaced:  # only once the new runs are known to start: a typo never costs the old run
         _remove_run(out)
     return requests
+
+
+DEFAULT_EVAL_EPISODES = 10
+"""Greedy and epsilon-greedy episodes per evaluation of a new run (the paper's)."""
+
+RESUME_FLAGS = {
+    "env": ("--env", "env_id"),
+    "seed": ("--seed", "seed"),
+    "teacher": ("--teacher", "teacher"),
+    "eval_freq": ("--eval-freq", "eval_freq"),
+    "eval_episodes": ("--eval-episodes", "n_eval_episodes"),
+    "checkpoint_freq": ("--checkpoint-freq", "checkpoint_freq"),
+}
+"""The ``train`` flags a resume compares with each run's ``config.json`` (flag name, config entry)."""
+
+
+def _check_arguments(seed: int, device: str, flag: str) -> None:
+    from sb3_vlog.experiments.runner import check_run_arguments
+
+    try:
+        check_run_arguments(seed, device)
+    except ValueError as err:
+        raise ValueError(f"{flag if 'seed' in str(err) else '--device'}: {err}") from None
+
+
+def _setting_differences(args: argparse.Namespace, config: dict) -> list[str]:
+    """What the flags given with ``--resume`` would change in a run (``--steps`` aside): one line each."""
+    from sb3_vlog.common.save_util import canonical
+
+    diffs = []
+    for attr, (flag, key) in RESUME_FLAGS.items():
+        given = getattr(args, attr)
+        if given is not None and canonical(given) != canonical(config.get(key)):
+            diffs.append(f"{flag}: the run has {config.get(key)!r}, given {given!r}")
+    if args.seeds is not None and config["seed"] not in args.seeds:
+        diffs.append(f"--seeds: the run has seed {config['seed']!r}, given {args.seeds}")
+    if args.algo is not None and config["algo"] not in args.algo:
+        diffs.append(f"--algo: the run has {config['algo']!r}, given {args.algo}")
+    for flag, given, stored in (
+        ("--hp", parse_assignments(args.hp), config["hyperparams"]),
+        ("--env-kwargs", parse_assignments(args.env_kwargs), config["env_kwargs"]),
+    ):
+        for key, value in _flatten(given).items():
+            flat = _flatten(stored)
+            if key not in flat:
+                diffs.append(f"{flag} {key}: the run has the default, given {value!r}")
+            elif canonical(value) != canonical(flat[key]):
+                diffs.append(f"{flag} {key}: the run has {flat[key]!r}, given {value!r}")
+    return diffs
+
+
+def _flatten(values: dict, prefix: str = "") -> dict:
+    flat: dict = {}
+    for key, value in values.items():
+        if isinstance(value, dict) and value:
+            flat.update(_flatten(value, f"{prefix}{key}."))
+        else:
+            flat[f"{prefix}{key}"] = value
+    return flat
+
+
+def _resume_requests(args: argparse.Namespace) -> list[RunRequest]:
+    """
+    The runs ``--resume`` continues, every one checked before any is touched: not in use by another
+    process, with a readable ``config.json`` and checkpoint, and no flag that would change its settings
+    (the differences are listed). ``--steps N`` is the one setting a resume may change: it extends the
+    budget of each unfinished run to ``N`` env steps (``N`` at least the run's budget).
+    """
+    from sb3_vlog.experiments.checkpoint import has_checkpoint, load_checkpoint_state
+    from sb3_vlog.experiments.parallel import RunRequest
+    from sb3_vlog.experiments.run_lock import check_not_locked
+    from sb3_vlog.experiments.runner import read_run_config
+
+    if args.overwrite:
+        raise ValueError("--resume continues runs and --overwrite replaces them: give one of them.")
+    dirs: list[Path] = []
+    for given in map(Path, args.resume):
+        found = [given] if (given / "config.json").is_file() else sorted(p.parent for p in given.rglob("config.json"))
+        if not found:
+            raise FileNotFoundError(f"--resume {given}: no run directory (config.json) there or below.")
+        dirs += [d for d in found if not (d / "result.json").is_file()]
+    if not dirs:
+        raise ValueError(f"--resume {' '.join(args.resume)}: every run there has already finished (result.json).")
+    if args.steps is not None and args.steps < 1:
+        raise ValueError(f"--steps must be >= 1 env step, got {args.steps}.")
+    _check_arguments(0, args.device, "--seed")
+    configs = {}
+    for d in dirs:
+        check_not_locked(d)
+        configs[d] = read_run_config(d)
+        diffs = _setting_differences(args, configs[d])
+        if diffs:
+            raise ValueError(
+                f"--resume {d}: a resume continues the run with its own settings, and these flags would change them: "
+                f"{'; '.join(diffs)}. Leave them out (only --steps may extend the budget), or start a new run with "
+                "another --out."
+            )
+        if args.steps is not None and args.steps < configs[d]["steps"]:
+            raise ValueError(
+                f"--resume {d} --steps {args.steps}: the run's budget is {configs[d]['steps']} env steps; --steps "
+                "can only extend it."
+            )
+    missing = [str(d) for d in dirs if not has_checkpoint(d)]
+    if missing:
+        raise FileNotFoundError(f"--resume: these runs have no checkpoint to continue from: {', '.join(missing)}.")
+    for d in dirs:
+        load_checkpoint_state(d)  # a damaged state.pkl is named now, before any run starts
+    return [RunRequest.resume_of(d, args.device, steps=args.steps) for d in dirs]
 
 
 def _check_runs_can_start(
@@ -283,30 +390,15 @@ def _check_runs_can_start(
             env.close()
 
 
-RUN_FILES = (
-    "config.json",
-    "monitor.csv",
-    "evaluations.npz",
-    "train_stats.csv",
-    "model.zip",
-    "result.json",
-)
-RUN_DIRS = ("tb",)
-"""A run's directories, besides its checkpoints' (``sb3_vlog.experiments.checkpoint.CHECKPOINT_DIRS``)."""
-
-
 def _remove_run(out: Path) -> None:
-    """Remove the files of a run (and only those) before ``--overwrite`` starts it afresh."""
-    import shutil
-
-    from sb3_vlog.experiments.checkpoint import CHECKPOINT_DIRS
+    """Remove the files of a run (and only those) before ``--overwrite`` starts it afresh (refused while it runs)."""
+    from sb3_vlog.experiments.run_lock import RunLock
+    from sb3_vlog.experiments.runner import remove_run_files
 
     if not (out / "config.json").is_file():
         raise FileExistsError(f"{out} is not empty and holds no run (config.json): refusing to overwrite it.")
-    for name in RUN_FILES:
-        (out / name).unlink(missing_ok=True)
-    for name in (*RUN_DIRS, *CHECKPOINT_DIRS):
-        shutil.rmtree(out / name, ignore_errors=True)
+    with RunLock(out):
+        remove_run_files(out)
 
 
 def _plot(args: argparse.Namespace) -> int:

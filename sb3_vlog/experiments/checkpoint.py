@@ -22,17 +22,19 @@ import random
 import shutil
 import time
 import warnings
+import zipfile
 from pathlib import Path
-from typing import Any
+from typing import Any, BinaryIO
 
 import cloudpickle
 import numpy as np
 import torch as th
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback
-from stable_baselines3.common.monitor import Monitor
+from stable_baselines3.common.monitor import Monitor, ResultsWriter
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 
+from sb3_vlog.common.save_util import replace_atomically
 from sb3_vlog.experiments.evaluation import PaperEvalCallback
 
 CHECKPOINT_DIR = "checkpoint"
@@ -184,9 +186,62 @@ def load_checkpoint_state(run_dir: str | Path) -> dict[str, Any]:
         raise FileNotFoundError(
             f"{run_dir} has no checkpoint ({path} is missing): only runs started with checkpoints can be resumed."
         )
-    with open(path, "rb") as f:
-        state: dict[str, Any] = pickle.load(f)
-    return state
+    try:
+        with open(path, "rb") as f:
+            state = pickle.load(f)
+    except (EOFError, pickle.UnpicklingError, AttributeError, ImportError, IndexError, ValueError, TypeError) as err:
+        raise ValueError(damaged_checkpoint_message(path, err)) from None
+    missing = [key for key in STATE_KEYS if not isinstance(state, dict) or key not in state]
+    if missing:
+        raise ValueError(damaged_checkpoint_message(path, f"it lacks {missing}"))
+    return dict(state)
+
+
+STATE_KEYS = ("rng", "env", "monitor", "monitor_rows", "evaluation", "next_checkpoint", "num_timesteps")
+"""The entries of a checkpoint's ``state.pkl`` a resume needs."""
+
+
+def damaged_checkpoint_message(path: Path, err: BaseException | str) -> str:
+    """The one-line error for a checkpoint file that cannot be read."""
+    what = f"{type(err).__name__}: {err}" if isinstance(err, BaseException) else err
+    return (
+        f"{path} is damaged ({what}); the run cannot continue from this checkpoint: restore the file, or start the "
+        "run again with --overwrite. Nothing of the run was changed."
+    )
+
+
+def load_checkpoint_model(run_dir: Path, algo_class: type[BaseAlgorithm], env: Any, device: str) -> BaseAlgorithm:
+    """
+    The model (and, for an off-policy method, the replay buffer) of a run's checkpoint, on ``env``.
+
+    :raises ValueError: naming the checkpoint file that cannot be read
+    """
+    model_path = run_dir / CHECKPOINT_DIR / "model.zip"
+    try:
+        model = algo_class.load(model_path, env=env, device=device, force_reset=False)
+    except (OSError, EOFError, KeyError, ValueError, zipfile.BadZipFile, pickle.UnpicklingError, RuntimeError) as err:
+        if isinstance(err, FileNotFoundError) and not model_path.exists():
+            raise FileNotFoundError(damaged_checkpoint_message(model_path, "it is missing")) from None
+        raise ValueError(damaged_checkpoint_message(model_path, err)) from None
+    if isinstance(model, OffPolicyAlgorithm):  # an on-policy method refills its rollout buffer
+        buffer_path = run_dir / CHECKPOINT_DIR / "replay_buffer.pkl"
+        if not buffer_path.is_file():
+            raise FileNotFoundError(damaged_checkpoint_message(buffer_path, "it is missing"))
+        try:
+            model.load_replay_buffer(buffer_path)
+        except (EOFError, pickle.UnpicklingError, AttributeError, ImportError, ValueError, TypeError) as err:
+            raise ValueError(damaged_checkpoint_message(buffer_path, err)) from None
+    return model
+
+
+def reopen_monitor_csv(monitor: Monitor, path: str | Path) -> None:
+    """Let a resumed run's Monitor (made without a file) append its episodes to ``path`` again."""
+    monitor.results_writer = ResultsWriter(
+        str(path),
+        header={"t_start": monitor.t_start, "env_id": str(getattr(monitor.env.spec, "id", None))},
+        extra_keys=monitor.reset_keywords + monitor.info_keywords,
+        override_existing=False,
+    )
 
 
 def earlier_training_time(run_dir: str | Path | None, checkpoint_state: dict[str, Any]) -> float:
@@ -215,6 +270,17 @@ def restore_env_state(monitor: Monitor, state: dict[str, Any]) -> None:
 def truncate_monitor_csv(path: str | Path, rows: int) -> None:
     """Keep the header and the first ``rows`` episodes of a ``monitor.csv`` (episodes after a checkpoint are replayed)."""
     path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(damaged_checkpoint_message(path, "it is missing"))
     lines = path.read_text().splitlines(keepends=True)
     header = 2  # the JSON comment line and the column names
-    path.write_text("".join(lines[: header + rows]))
+    if len(lines) < header + rows:
+        raise ValueError(
+            damaged_checkpoint_message(path, f"it has {max(0, len(lines) - header)} episodes, the checkpoint {rows}")
+        )
+    text = "".join(lines[: header + rows]).encode()
+
+    def write(file: BinaryIO) -> None:
+        file.write(text)
+
+    replace_atomically(path, write)

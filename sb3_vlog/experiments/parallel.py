@@ -24,7 +24,7 @@ from typing import Any
 
 from stable_baselines3.common.callbacks import BaseCallback
 
-from sb3_vlog.experiments.runner import ExperimentResult, resume_experiment, run_experiment
+from sb3_vlog.experiments.runner import ExperimentResult, read_run_config, resume_experiment, run_experiment
 
 PROGRESS_EVERY = 1_000
 """Env steps between two progress messages of a run."""
@@ -66,12 +66,15 @@ class RunRequest:
     resume: bool = False
 
     @classmethod
-    def resume_of(cls, run_dir: str | Path, device: str = "auto") -> RunRequest:
-        """The request that continues the run in ``run_dir`` (what it is comes from its ``config.json``)."""
-        import json
+    def resume_of(cls, run_dir: str | Path, device: str = "auto", steps: int | None = None) -> RunRequest:
+        """
+        The request that continues the run in ``run_dir`` (what it is comes from its ``config.json``).
 
-        config = json.loads((Path(run_dir) / "config.json").read_text())
-        return cls(config["env_id"], config["algo"], config["seed"], config["steps"], str(run_dir), device=device, resume=True)
+        :param steps: a new budget in env steps (at least the run's), else the run's
+        """
+        config = read_run_config(run_dir)
+        budget = config["steps"] if steps is None else steps
+        return cls(config["env_id"], config["algo"], config["seed"], budget, str(run_dir), device=device, resume=True)
 
     @property
     def label(self) -> str:
@@ -131,7 +134,9 @@ def _run(
     request: RunRequest, callbacks: Sequence[BaseCallback] = (), progress_bar: bool = False, verbose: int = 0
 ) -> ExperimentResult:
     if request.resume:
-        return resume_experiment(request.out_dir, device=request.device, callbacks=callbacks, progress_bar=progress_bar)
+        return resume_experiment(
+            request.out_dir, device=request.device, callbacks=callbacks, progress_bar=progress_bar, steps=request.steps
+        )
     return run_experiment(
         request.env_id,
         request.algo,

@@ -25,14 +25,18 @@ from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
+from stable_baselines3.common.utils import get_device
 from stable_baselines3.common.vec_env import DummyVecEnv
 
+from sb3_vlog.common.save_util import write_json
 from sb3_vlog.common.settings import merge
 from sb3_vlog.experiments.checkpoint import (
-    CHECKPOINT_DIR,
+    CHECKPOINT_DIRS,
     RunCheckpoint,
     earlier_training_time,
+    load_checkpoint_model,
     load_checkpoint_state,
+    reopen_monitor_csv,
     restore_env_state,
     set_rng_state,
     truncate_monitor_csv,
@@ -45,6 +49,7 @@ from sb3_vlog.experiments.evaluation import (
     make_eval_vec_env,
     paper_eval_freq,
 )
+from sb3_vlog.experiments.run_lock import RUN_LOCK_FILE, RunLock
 from sb3_vlog.experiments.train_log import TrainStatsLog
 from sb3_vlog.registry import env_defaults, get_method
 
@@ -205,26 +210,135 @@ def run_experiment(
     start = time.perf_counter()
     if steps < 1:
         raise ValueError(f"steps must be >= 1 env step, got {steps}.")
+    check_run_arguments(seed, device)
     out = Path(out_dir) if out_dir is not None else None
     if resume and out is None:
         raise ValueError("resume=True needs the run's out_dir.")
-    if out is not None:
-        out.mkdir(parents=True, exist_ok=True)
-    hyperparams = dict(hyperparams or {})
-    off_policy = issubclass(get_method(algo).algo_class, OffPolicyAlgorithm)
-    if off_policy:
-        hyperparams.setdefault("buffer_size", steps)  # the paper's replay holds the whole run
     freq = eval_freq or paper_eval_freq(steps)
     if checkpoint_freq is None:
         checkpoint_freq = freq if out is not None else 0
     if checkpoint_freq and out is None:
         raise ValueError("checkpoints need an out_dir.")
+    args: dict[str, Any] = dict(
+        env_id=env_id,
+        algo=algo,
+        seed=seed,
+        steps=steps,
+        hyperparams=hyperparams,
+        env_kwargs=env_kwargs,
+        teacher=teacher,
+        freq=freq,
+        n_eval_episodes=n_eval_episodes,
+        progress_bar=progress_bar,
+        verbose=verbose,
+        device=device,
+        callbacks=callbacks,
+        evaluate=evaluate,
+        checkpoint_freq=checkpoint_freq,
+        start=start,
+    )
+    if out is None:
+        return _run_experiment(out=None, resume=False, started=[], **args)
+    created = [p for p in (out, *out.parents) if not p.exists()]  # what a failed start removes again
+    out.mkdir(parents=True, exist_ok=True)
+    lock = RunLock(out)
+    try:
+        lock.acquire()
+    except BaseException:
+        _remove_created(created)
+        raise
+    started: list[bool] = []
+    try:
+        return _run_experiment(out=out, resume=resume, started=started, **args)
+    except BaseException:
+        if not resume and not started:  # a fresh run that failed before training leaves nothing
+            remove_run_files(out)
+            lock.release()
+            (out / RUN_LOCK_FILE).unlink(missing_ok=True)
+            _remove_created(created)
+        raise
+    finally:
+        lock.release()
+
+
+RUN_FILES = (
+    "config.json",
+    "monitor.csv",
+    "evaluations.npz",
+    "train_stats.csv",
+    "model.zip",
+    "result.json",
+)
+"""The files a run writes into its directory."""
+RUN_DIRS = ("tb", *CHECKPOINT_DIRS)
+"""The directories a run writes into its directory."""
+
+
+def remove_run_files(out: Path) -> None:
+    """Remove the files and directories of a run (and only those) from ``out``."""
+    import shutil
+
+    for name in RUN_FILES:
+        (out / name).unlink(missing_ok=True)
+    (out / "evaluations.tmp.npz").unlink(missing_ok=True)
+    for name in RUN_DIRS:
+        shutil.rmtree(out / name, ignore_errors=True)
+
+
+def check_run_arguments(seed: int, device: str) -> None:
+    """
+    Refuse a seed or a device that a run could only fail on later (after making its directory).
+
+    :raises ValueError: naming the argument
+    """
+    if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or not 0 <= int(seed) < 2**32:
+        raise ValueError(f"seed must be an integer in [0, 2**32 - 1] (NumPy's seeds), got {seed!r}.")
+    try:
+        get_device(device)  # SB3's reading: "auto" is the GPU if there is one
+    except (RuntimeError, TypeError) as err:
+        raise ValueError(f"device {device!r} is not a torch device (auto, cpu, cuda or cuda:N): {err}") from None
+
+
+def _remove_created(created: list[Path]) -> None:
+    """Remove the directories a failed start made (innermost first), if they are empty."""
+    for path in created:
+        try:
+            path.rmdir()
+        except OSError:
+            return
+
+
+def _run_experiment(
+    env_id: str,
+    algo: str,
+    seed: int,
+    steps: int,
+    out: Path | None,
+    hyperparams: dict[str, Any] | None,
+    env_kwargs: dict[str, Any] | None,
+    teacher: str | None,
+    freq: int,
+    n_eval_episodes: int,
+    progress_bar: bool,
+    verbose: int,
+    device: str,
+    callbacks: Sequence[BaseCallback],
+    evaluate: bool,
+    checkpoint_freq: int,
+    resume: bool,
+    start: float,
+    started: list[bool],
+) -> ExperimentResult:
+    """The body of :func:`run_experiment` (run directory locked); appends to ``started`` once training begins."""
+    hyperparams = dict(hyperparams or {})
+    off_policy = issubclass(get_method(algo).algo_class, OffPolicyAlgorithm)
+    if off_policy:
+        hyperparams.setdefault("buffer_size", steps)  # the paper's replay holds the whole run
     checkpoint_state = load_checkpoint_state(out) if resume and out is not None else None
 
     monitor_path = str(out / "monitor.csv") if out is not None else None
-    if checkpoint_state is not None and monitor_path is not None:
-        truncate_monitor_csv(monitor_path, checkpoint_state["monitor_rows"])
-    env = make_env(env_id, env_kwargs, monitor_path, override_existing=checkpoint_state is None)
+    # a resumed run reads its whole checkpoint before it touches a file of the run (monitor.csv is cut after)
+    env = make_env(env_id, env_kwargs, monitor_path if checkpoint_state is None else None)
     train_env = DummyVecEnv([lambda: env])
     if checkpoint_state is None:
         train_env.seed(seed)
@@ -233,14 +347,15 @@ def run_experiment(
     if checkpoint_state is None:
         model = build_model(env_id, algo, train_env, seed, hyperparams, teacher, tb, verbose, device)
     else:
-        assert out is not None
-        model = get_method(algo).algo_class.load(
-            out / CHECKPOINT_DIR / "model.zip", env=train_env, device=device, force_reset=False
-        )
-        if isinstance(model, OffPolicyAlgorithm):  # an on-policy method refills its rollout buffer
-            model.load_replay_buffer(out / CHECKPOINT_DIR / "replay_buffer.pkl")
+        assert out is not None and monitor_path is not None
+        model = load_checkpoint_model(out, get_method(algo).algo_class, train_env, device)
         restore_env_state(env, checkpoint_state)
         set_rng_state(model, checkpoint_state["rng"])
+        truncate_monitor_csv(monitor_path, checkpoint_state["monitor_rows"])
+        reopen_monitor_csv(env, monitor_path)
+        config = read_run_config(out)
+        if config["steps"] != steps:  # resume_experiment(steps=...) extended the budget
+            write_json(out / "config.json", {**config, "steps": steps})
     if checkpoint_state is None:
         protocols = eval_protocols(model)
     else:  # those the run was evaluated with (a checkpoint written before "prior_mean" existed has two)
@@ -260,7 +375,7 @@ def run_experiment(
             checkpoint_freq=checkpoint_freq,
             eval_protocols=list(protocols),
         )
-        (out / "config.json").write_text(json.dumps(_jsonable(config), indent=2))
+        write_json(out / "config.json", _jsonable(config))
 
     evaluation = PaperEvalCallback(
         eval_env, freq, seed=seed + 10_000, log_path=out, protocols=protocols, total_timesteps=steps
@@ -284,6 +399,7 @@ def run_experiment(
         if stats is not None:
             stats.resume_at(model.num_timesteps)
     remaining = steps - model.num_timesteps
+    started.append(True)
     if remaining > 0:
         model.learn(
             remaining,
@@ -317,14 +433,55 @@ def run_experiment(
     )
     if out is not None and result.completed:
         model.save(out / "model.zip")
-        (out / "result.json").write_text(json.dumps(asdict(result), indent=2))
+        write_json(out / "result.json", asdict(result))
     train_env.close()
     eval_env.close()
     return result
 
 
+CONFIG_KEYS = (
+    "env_id",
+    "algo",
+    "seed",
+    "steps",
+    "hyperparams",
+    "env_kwargs",
+    "eval_freq",
+    "n_eval_episodes",
+    "checkpoint_freq",
+)
+"""The entries of a run's ``config.json`` that a resume reads."""
+
+
+def read_run_config(run_dir: str | Path) -> dict[str, Any]:
+    """
+    The ``config.json`` of a run, checked.
+
+    :raises FileNotFoundError: if there is none
+    :raises ValueError: naming the file when it is damaged (not JSON, or an entry missing)
+    """
+    path = Path(run_dir) / "config.json"
+    if not path.is_file():
+        raise FileNotFoundError(f"{run_dir} is not a run directory: {path} is missing.")
+    try:
+        config = json.loads(path.read_text())
+    except (ValueError, UnicodeDecodeError) as err:
+        raise ValueError(
+            f"{path} is damaged ({err}); it says what the run is, so the run cannot be resumed: restore the file, "
+            "or start the run again with --overwrite."
+        ) from None
+    missing = [key for key in CONFIG_KEYS if not isinstance(config, dict) or key not in config]
+    if missing:
+        raise ValueError(f"{path} is damaged: it lacks {missing}; restore the file, or start the run again with --overwrite.")
+    return dict(config)
+
+
 def resume_experiment(
-    run_dir: str | Path, progress_bar: bool = False, device: str = "auto", callbacks: Sequence[BaseCallback] = ()
+    run_dir: str | Path,
+    progress_bar: bool = False,
+    device: str = "auto",
+    callbacks: Sequence[BaseCallback] = (),
+    steps: int | None = None,
 ) -> ExperimentResult:
     """
     Continue an interrupted run from its last checkpoint, with the settings in its ``config.json``.
@@ -337,18 +494,21 @@ def resume_experiment(
     :param progress_bar: show SB3's progress bar
     :param device: torch device
     :param callbacks: more callbacks
+    :param steps: extend the run's budget to this many env steps (at least its budget; ``config.json``
+        is updated once the checkpoint is loaded). The replay buffer keeps the size it was made with
+        (the old budget, unless ``buffer_size`` was set), so past it the oldest transitions are replaced
     :raises FileNotFoundError: if the run has no config or no checkpoint
+    :raises ValueError: naming a damaged ``config.json`` or checkpoint file, or a ``steps`` below the budget
     """
     run_dir = Path(run_dir)
-    config_path = run_dir / "config.json"
-    if not config_path.is_file():
-        raise FileNotFoundError(f"{run_dir} is not a run directory: {config_path} is missing.")
-    config = json.loads(config_path.read_text())
+    config = read_run_config(run_dir)
+    if steps is not None and steps < config["steps"]:
+        raise ValueError(f"{run_dir}: steps={steps} is below the run's budget ({config['steps']}): it can only be extended.")
     return run_experiment(
         env_id=config["env_id"],
         algo=config["algo"],
         seed=config["seed"],
-        steps=config["steps"],
+        steps=config["steps"] if steps is None else steps,
         out_dir=run_dir,
         hyperparams=config["hyperparams"],
         env_kwargs=config["env_kwargs"],

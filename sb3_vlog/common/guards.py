@@ -2,6 +2,7 @@
 
 - :func:`check_int`, :func:`check_range` refuse constructor arguments out of range with a
   message that names the argument, its value and the accepted range.
+- :func:`check_finite_observation` refuses a NaN or infinite observation at ``predict``.
 - :func:`check_finite_logs` stops training when a logged term (loss, KL, beta, ...) is NaN or
   infinite. It reads only the means the training loop already moves to the CPU for logging, so
   it costs no extra device synchronisation; the per-step values are read only once a mean is
@@ -134,3 +135,29 @@ def check_finite_parameters(module: th.nn.Module, owner: str) -> None:
             raise FloatingPointError(
                 f"{owner}: the weights hold NaN/inf (parameter {name!r}): the model diverged in training; retrain it."
             )
+
+
+def check_finite_observation(observation: Mapping[str, Any], owner: str) -> None:
+    """
+    Refuse an observation with NaN or infinite values in a float key: a Q network's argmax over NaN
+    values is action 0, so acting on it would go wrong without a word.
+
+    :param observation: the Dict observation (the keys acted on)
+    :param owner: who acts (for the message)
+    :raises ValueError: naming the keys with non-finite values
+    """
+    bad = []
+    for key, value in observation.items():
+        if isinstance(value, th.Tensor):
+            finite = not value.is_floating_point() or bool(th.isfinite(value).all())
+        else:
+            array = np.asarray(value)
+            finite = not np.issubdtype(array.dtype, np.floating) or bool(np.isfinite(array).all())
+        if not finite:
+            bad.append(key)
+    if bad:
+        raise ValueError(
+            f"{owner}.predict: the observation has NaN or infinite values in {bad}; the greedy action of such an "
+            "input is meaningless (the argmax of NaN Q-values is action 0). Fix the env or its wrapper, or replace "
+            "the values (e.g. numpy.nan_to_num) before predict."
+        )

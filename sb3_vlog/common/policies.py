@@ -22,6 +22,7 @@ from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
 from torch import nn
 
 from sb3_vlog.common.deprecation import renamed_attributes
+from sb3_vlog.common.guards import check_finite_observation
 from sb3_vlog.common.latent import DeterministicLatentHead
 from sb3_vlog.common.masking import apply_action_mask, check_action_masks
 from sb3_vlog.common.oracle import DEFAULT_ORACLE_KEYS, ObservationSplit
@@ -145,8 +146,10 @@ class GuidedQNetwork(BaseModel):
         missing = [k for k in keys if k not in observation]
         if missing:
             raise ValueError(f"{type(self).__name__}.predict needs the keys {list(keys)}, the observation lacks {missing}.")
+        acting = {k: observation[k] for k in keys}
+        check_finite_observation(acting, type(self).__name__)
         self.set_training_mode(False)
-        obs_tensor, vectorized = self.obs_to_tensor({k: observation[k] for k in keys})  # type: ignore[arg-type]
+        obs_tensor, vectorized = self.obs_to_tensor(acting)  # type: ignore[arg-type]
         assert isinstance(obs_tensor, dict)
         n_batch = next(iter(obs_tensor.values())).shape[0]
         masks = None
@@ -329,8 +332,10 @@ class GuidedQPolicy(BasePolicy):
             actions are never returned
         :return: the action(s) and ``state``
         """
+        acting = self.acting_observation(observation)
+        check_finite_observation(acting, type(self).__name__)
         self.set_training_mode(False)
-        obs_tensor, vectorized = self.obs_to_tensor(self.acting_observation(observation))  # type: ignore[arg-type]
+        obs_tensor, vectorized = self.obs_to_tensor(acting)  # type: ignore[arg-type]
         n_batch = next(iter(obs_tensor.values())).shape[0]  # type: ignore[union-attr]
         masks = None
         if action_masks is not None:

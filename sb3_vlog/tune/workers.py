@@ -161,6 +161,15 @@ def run_sampled_trials(
         with warnings.catch_warnings():  # Optuna warns that heartbeats are meant for study.optimize: run_trial beats
             warnings.simplefilter("ignore", UserWarning)
             trial = study.ask()
+        if count_claimed(study, below=trial.number) >= n_trials:
+            # the trials before this one, finished or running on other workers, fill the budget: another
+            # worker counted and asked at the same time. Trial numbers are handed out in order by the
+            # storage, so of two such workers exactly the later one gives its trial back.
+            trial.set_user_attr(OVER_BUDGET_ATTR, True)
+            trial.set_user_attr(FAIL_REASON_ATTR, f"not run: the trials before it fill the study's {n_trials}")
+            study.tell(trial, state=TrialState.FAIL)
+            report.note = f"the study's {n_trials} trials are finished or running on other workers"
+            break
         frozen = run_trial(study, objective, trial)
         report.states[frozen.state.name] += 1
         if on_trial is not None:
@@ -170,14 +179,31 @@ def run_sampled_trials(
     return report
 
 
+OVER_BUDGET_ATTR = "over_budget"
+"""User attribute of a trial a worker asked for and gave back unrun: the study's budget was already claimed."""
+
+
+def _counts(trial: FrozenTrial) -> bool:
+    if trial.user_attrs.get(OVER_BUDGET_ATTR):
+        return False  # asked for and given back unrun
+    return trial.state != TrialState.FAIL or FAIL_REASON_ATTR in trial.user_attrs  # else: its worker died, queued again
+
+
 def count_finished(study: optuna.Study) -> int:
     """Finished trials that count towards a search's budget (a dead worker's trial, queued again, does not)."""
-    n = 0
-    for trial in study.get_trials(deepcopy=False, states=(TrialState.COMPLETE, TrialState.PRUNED, TrialState.FAIL)):
-        if trial.state == TrialState.FAIL and FAIL_REASON_ATTR not in trial.user_attrs:
-            continue  # its worker died; the trial was queued again
-        n += 1
-    return n
+    states = (TrialState.COMPLETE, TrialState.PRUNED, TrialState.FAIL)
+    return sum(_counts(t) for t in study.get_trials(deepcopy=False, states=states))
+
+
+def count_claimed(study: optuna.Study, below: int | None = None) -> int:
+    """
+    Trials that count towards a search's budget, finished or running (on any worker).
+
+    :param below: count only the trials numbered below this one
+    """
+    states = (TrialState.COMPLETE, TrialState.PRUNED, TrialState.FAIL, TrialState.RUNNING)
+    trials = study.get_trials(deepcopy=False, states=states)
+    return sum(_counts(t) for t in trials if below is None or t.number < below)
 
 
 def grace_note(storage: BaseStorage) -> str:

@@ -231,6 +231,23 @@ def test_predict_with_gym_reset_tuple_gets_sb3_hint() -> None:
             predict(reset)  # type: ignore[operator]
 
 
+@pytest.mark.parametrize("cls", ALGOS, ids=lambda c: c.__name__)
+def test_predict_refuses_a_non_finite_observation(cls: type) -> None:
+    model = cls("MultiInputPolicy", OracleHintBandit(**TOY), policy_kwargs=_policy_kwargs(cls), seed=0)
+    rng = np.random.default_rng(0)
+    obs = {"observation": rng.normal(size=(3, 8)).astype(np.float32), "oracle": np.eye(4, dtype=np.float32)[:3]}
+    model.predict(obs, deterministic=True)
+    for bad in (np.nan, np.inf):
+        broken = {**obs, "observation": obs["observation"].copy()}
+        broken["observation"][1, 2] = bad
+        for predict in (model.predict, model.policy.predict, model.q_net.predict):
+            with pytest.raises(ValueError, match=r"NaN or infinite values in \['observation'\]"):
+                predict(broken, deterministic=True)
+    if cls is not OracleDQN:  # the oracle is not acted on: a NaN there changes nothing
+        hidden = {**obs, "oracle": np.full((3, 4), np.nan, np.float32)}
+        np.testing.assert_array_equal(model.predict(hidden, deterministic=True)[0], model.predict(obs, deterministic=True)[0])
+
+
 def test_log_sigma_is_bounded_and_unchanged_inside_the_bounds() -> None:
     head = GaussianLatentHead(3, 8, 4)
     small = th.randn(16, 3)

@@ -105,3 +105,25 @@ def test_killed_worker_loses_only_its_trial_and_a_rerun_finishes_the_study(kind:
         assert sum(t.state == TrialState.COMPLETE for t in group) == 1, key
     assert len(trials) == 3
     assert f"queued again the trials of dead workers: [{killed_number}]" in log, log
+
+
+def test_n_trials_is_a_budget_across_workers_a_running_trial_counts() -> None:
+    from sb3_vlog.tune.workers import count_finished, run_sampled_trials
+
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    study = optuna.create_study()
+    calls: list[int] = []
+
+    def objective(trial: optuna.Trial) -> float:
+        calls.append(trial.number)
+        return trial.suggest_float("x", 0.0, 1.0)
+
+    study.tell(study.ask(), 0.5)  # one trial finished
+    other = study.ask()  # another worker runs the second
+    report = run_sampled_trials(study, objective, n_trials=2)
+    assert calls == [] and report.ran == 0
+    assert "finished or running on other workers" in report.note
+    study.tell(other, 0.2)
+    assert count_finished(study) == 2  # the budget, not 3: the trial given back unrun does not count
+    # with room left, the worker runs exactly what is missing
+    assert run_sampled_trials(study, objective, n_trials=4).ran == 2 and count_finished(study) == 4

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -125,8 +126,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
             "sb3-vlog plot runs --metric success --pca",
             "sb3-vlog plot runs/minatar --normalize-by oracle",
         ],
-        notes="Exit status: 0 when the plots are written; 2 when no run is found or an argument is bad (one line "
-        "on stderr names the problem).",
+        notes="Exit status: 0 when the plots are written (a run whose config.json or evaluations.npz cannot be read "
+        "is named on stderr and left out); 2 when no run is found or an argument is bad (one line on stderr names the "
+        "problem).",
     )
     plot.add_argument("dirs", nargs="+", metavar="DIR", help="run directories or their parents")
     plot.add_argument("--out", default="plots", metavar="DIR", help="where to write the PNG files")
@@ -145,6 +147,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def _train(args: argparse.Namespace) -> int:
     requests = _train_requests(args)  # bad arguments: one line and exit status 2 (run_command)
+    from sb3_vlog.experiments.checkpoint import has_checkpoint
     from sb3_vlog.experiments.parallel import RunOutcome, run_in_process, run_many
 
     if len(requests) == 1 and args.jobs == 1:
@@ -158,7 +161,13 @@ def _train(args: argparse.Namespace) -> int:
         request, result = outcome.request, outcome.result
         if result is None:
             failed += 1
-            hint = f"; continue it with: sb3-vlog train --resume {request.out_dir}" if outcome.error == "interrupted" else ""
+            hint = ""
+            if outcome.error == "interrupted":
+                hint = (
+                    f"; continue it with: sb3-vlog train --resume {request.out_dir}"
+                    if has_checkpoint(request.out_dir)
+                    else "; it had no checkpoint yet: run the command again"
+                )
             print(f"{request.label} on {request.env_id}: not finished ({outcome.error}){hint}")
             continue
         success = f", success {result.success_rates[-1]:.2f}" if result.success_rates else ""
@@ -404,7 +413,12 @@ def _remove_run(out: Path) -> None:
 def _plot(args: argparse.Namespace) -> int:
     from sb3_vlog.experiments.plotting import find_runs, plot_learning_curves, plot_maze_pca
 
-    runs = find_runs(args.dirs)
+    skipped: list[str] = []
+    runs = find_runs(args.dirs, skipped=skipped)
+    for line in skipped:
+        print(f"sb3-vlog plot: skipped {line}", file=sys.stderr)
+    if skipped:
+        print(f"sb3-vlog plot: {len(skipped)} run(s) skipped, {len(runs)} drawn", file=sys.stderr)
     written = plot_learning_curves(runs, args.out, metric=args.metric, normalize_by=args.normalize_by)
     if args.pca:
         written += plot_maze_pca(runs, args.out)

@@ -11,12 +11,13 @@ scheduler ending the job) does the same as Ctrl-C, and a worker whose parent is 
 
 from __future__ import annotations
 
+import contextlib
 import multiprocessing as mp
 import os
 import queue as queue_module
 import signal
 import threading
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from concurrent.futures import Future, ProcessPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -185,7 +186,8 @@ def run_in_process(request: RunRequest, threads: int = 1, progress_bar: bool = T
     th.set_num_threads(threads)
     outcome = RunOutcome(request)
     try:
-        outcome.result = _run(request, progress_bar=progress_bar, verbose=verbose)
+        with sigterm_as_interrupt():  # SIGTERM stops the run as Ctrl-C does: it keeps its last checkpoint
+            outcome.result = _run(request, progress_bar=progress_bar, verbose=verbose)
     except KeyboardInterrupt:
         outcome.error = "interrupted"
     return outcome
@@ -193,6 +195,23 @@ def run_in_process(request: RunRequest, threads: int = 1, progress_bar: bool = T
 
 def _raise_keyboard_interrupt(signum: int, frame: Any) -> None:
     raise KeyboardInterrupt
+
+
+@contextlib.contextmanager
+def sigterm_as_interrupt() -> Iterator[None]:
+    """
+    Within the block, ``SIGTERM`` (``kill``, a cluster scheduler ending the job) raises
+    ``KeyboardInterrupt`` as Ctrl-C does; the previous handler is restored after. A handler can
+    only be set from the main thread: elsewhere the block runs unchanged.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGTERM, _raise_keyboard_interrupt)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous if previous is not None else signal.SIG_DFL)
 
 
 def run_many(requests: Sequence[RunRequest], jobs: int = 1, threads: int = 1, progress_bar: bool = True) -> list[RunOutcome]:
@@ -240,9 +259,8 @@ def run_many(requests: Sequence[RunRequest], jobs: int = 1, threads: int = 1, pr
         max_workers=jobs, mp_context=ctx, initializer=_init_worker, initargs=(progress_queue, threads)
     )
     futures: list[Future[ExperimentResult]] = [executor.submit(_run_one, i, r) for i, r in enumerate(requests)]
-    # SIGTERM stops the runs as Ctrl-C does (a handler can only be set from the main thread)
-    on_main_thread = threading.current_thread() is threading.main_thread()
-    previous_sigterm = signal.signal(signal.SIGTERM, _raise_keyboard_interrupt) if on_main_thread else None
+    signals = contextlib.ExitStack()
+    signals.enter_context(sigterm_as_interrupt())  # SIGTERM stops the runs as Ctrl-C does
     try:
         for i, future in enumerate(futures):
             try:
@@ -267,8 +285,7 @@ def run_many(requests: Sequence[RunRequest], jobs: int = 1, threads: int = 1, pr
                 else:
                     outcome.error = "interrupted"
     finally:
-        if on_main_thread:
-            signal.signal(signal.SIGTERM, previous_sigterm or signal.SIG_DFL)
+        signals.close()
         executor.shutdown(wait=True, cancel_futures=True)
         stop.set()
         reader.join()

@@ -41,7 +41,7 @@ class RunCurve:
         return None
 
 
-def find_runs(paths: Iterable[str | Path], label_by: str = "algo") -> list[RunCurve]:
+def find_runs(paths: Iterable[str | Path], label_by: str = "algo", skipped: list[str] | None = None) -> list[RunCurve]:
     """
     Every run below ``paths`` (directories holding ``config.json`` and ``evaluations.npz``).
 
@@ -49,10 +49,14 @@ def find_runs(paths: Iterable[str | Path], label_by: str = "algo") -> list[RunCu
         by the run directory's parent relative to the path it was found under (e.g. runs
         ``maze_paper/vlog/seed_0`` and ``maze_eps12/vlog/seed_0`` below one path become two
         groups, ``maze_paper/vlog`` and ``maze_eps12/vlog``)
-    :raises ValueError: if no run is found, or ``label_by`` is neither
+    :param skipped: where to list the runs that cannot be read (``"DIR: why"``), which are then left
+        out; ``None`` refuses them instead
+    :raises ValueError: if no run is found, ``label_by`` is neither, or (``skipped=None``) a run's
+        ``config.json`` or ``evaluations.npz`` cannot be read, naming the file
     """
     if label_by not in ("algo", "dir"):
         raise ValueError(f"label_by must be 'algo' or 'dir', got {label_by!r}.")
+    paths = list(paths)
     runs: list[RunCurve] = []
     for root in paths:
         root = Path(root)
@@ -60,29 +64,58 @@ def find_runs(paths: Iterable[str | Path], label_by: str = "algo") -> list[RunCu
             raise ValueError(f"{root} does not exist.")
         for config_path in sorted(root.rglob("config.json")):
             run_dir = config_path.parent
-            evaluations = run_dir / "evaluations.npz"
-            if not evaluations.exists():
+            if not (run_dir / "evaluations.npz").exists():
                 continue
-            config = json.loads(config_path.read_text())
-            data = np.load(evaluations)
-            successes = data["successes"] if "successes" in data.files and data["successes"].size else None
-            eps = data["eps_successes"] if "eps_successes" in data.files and data["eps_successes"].size else None
-            runs.append(
-                RunCurve(
-                    run_dir=run_dir,
-                    env_id=config["env_id"],
-                    algo=config["algo"],
-                    seed=int(config["seed"]),
-                    timesteps=data["timesteps"],
-                    mean_returns=data["results"].mean(axis=1),
-                    success_rates=successes.mean(axis=1) if successes is not None else None,
-                    eps_success_rates=eps.mean(axis=1) if eps is not None else None,
-                    label=run_dir.parent.relative_to(root).as_posix() if label_by == "dir" else None,
-                )
-            )
+            try:
+                run = read_run_curve(run_dir)
+            except ValueError as err:
+                if skipped is None:
+                    raise
+                skipped.append(f"{run_dir}: {err}")
+                continue
+            if label_by == "dir":
+                run.label = run_dir.parent.relative_to(root).as_posix()
+            runs.append(run)
     if not runs:
-        raise ValueError(f"no runs (config.json + evaluations.npz) found below {[str(p) for p in paths]}.")
+        also = f" ({len(skipped)} could not be read)" if skipped else ""
+        raise ValueError(f"no runs (config.json + evaluations.npz) found below {[str(p) for p in paths]}{also}.")
     return runs
+
+
+def read_run_curve(run_dir: Path) -> RunCurve:
+    """
+    One run's evaluations.
+
+    :raises ValueError: naming ``config.json`` or ``evaluations.npz`` when it cannot be read (cut
+        short, not JSON / NumPy, an entry missing)
+    """
+    import zipfile
+
+    config_path, evaluations = run_dir / "config.json", run_dir / "evaluations.npz"
+    try:
+        config = json.loads(config_path.read_text())
+        env_id, algo, seed = config["env_id"], config["algo"], int(config["seed"])
+    except (OSError, ValueError, KeyError, TypeError) as err:
+        raise ValueError(f"{config_path} cannot be read ({type(err).__name__}: {err})") from None
+    try:
+        with np.load(evaluations) as data:
+            arrays = {key: data[key] for key in data.files}
+        timesteps, results = arrays["timesteps"], arrays["results"]
+        mean_returns = results.mean(axis=1)
+    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as err:
+        raise ValueError(f"{evaluations} cannot be read ({type(err).__name__}: {err})") from None
+    successes = arrays.get("successes")
+    eps = arrays.get("eps_successes")
+    return RunCurve(
+        run_dir=run_dir,
+        env_id=env_id,
+        algo=algo,
+        seed=seed,
+        timesteps=timesteps,
+        mean_returns=mean_returns,
+        success_rates=successes.mean(axis=1) if successes is not None and successes.size else None,
+        eps_success_rates=eps.mean(axis=1) if eps is not None and eps.size else None,
+    )
 
 
 def mean_sem(curves: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:

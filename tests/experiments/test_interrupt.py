@@ -115,3 +115,24 @@ def test_workers_stop_when_the_command_is_killed(tmp_path: Path) -> None:
     for pid in alive:  # do not leave them running if the test fails
         os.kill(pid, signal.SIGKILL)
     assert alive == []
+
+
+@pytest.mark.skipif(sys.platform == "win32", reason="SIGTERM is POSIX")
+def test_sigterm_to_a_single_run_prints_the_resume_hint_and_exits_1(tmp_path: Path) -> None:
+    run = tmp_path / "run"
+    cli = [sys.executable, "-m", "sb3_vlog.commands", "train", "--env", "sb3_vlog/Maze-v0", "--algo", "baseline"]
+    args = ["--steps", "1000000", "--eval-freq", "500", "--eval-episodes", "2", "--no-progress", "--out", str(run)]
+    args += ["--hp", "learning_starts=300", "policy_kwargs.hidden_size=16", "--env-kwargs", "max_episode_steps=100"]
+    process = subprocess.Popen([*cli, *args], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    deadline = time.monotonic() + 240
+    while not (run / "checkpoint" / "state.pkl").exists():  # one run in this process (no worker pool)
+        assert process.poll() is None and time.monotonic() < deadline, process.communicate()[0]
+        time.sleep(0.2)
+    process.send_signal(signal.SIGTERM)
+    output, _ = process.communicate(timeout=120)
+    assert process.returncode == 1, output  # the documented status of an unfinished run, not 143
+    assert (
+        f"baseline/seed_0 on sb3_vlog/Maze-v0: not finished (interrupted); continue it with: sb3-vlog train --resume {run}"
+        in output
+    )
+    assert (run / "checkpoint" / "state.pkl").is_file() and not (run / "result.json").exists()

@@ -34,3 +34,27 @@ def test_an_unknown_grouping_is_refused(tmp_path: Path) -> None:
     _fake_run(tmp_path / "vlog" / "seed_0", "vlog", 0, 0.5)
     with pytest.raises(ValueError, match="label_by must be 'algo' or 'dir'"):
         find_runs([tmp_path], label_by="seed")
+
+
+@pytest.mark.parametrize("broken", ["evaluations.npz", "config.json"])
+def test_plot_names_and_skips_a_broken_run_and_draws_the_rest(
+    broken: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from sb3_vlog.commands import main
+
+    runs = tmp_path / "runs"
+    for seed in (0, 1, 2):
+        _fake_run(runs / "vlog" / f"seed_{seed}", "vlog", seed, 0.5)
+    bad = runs / "vlog" / "seed_1" / broken
+    bad.write_bytes(bad.read_bytes()[: len(bad.read_bytes()) // 2])  # a half-downloaded copy
+    with pytest.raises(ValueError, match=f"{bad} cannot be read"):
+        find_runs([runs])  # the Python API refuses it by name
+    skipped: list[str] = []
+    assert sorted(r.seed for r in find_runs([runs], skipped=skipped)) == [0, 2]
+    assert len(skipped) == 1 and skipped[0].startswith(f"{bad.parent}: {bad} cannot be read")
+    assert main(["plot", str(runs), "--out", str(tmp_path / "plots")]) == 0
+    captured = capsys.readouterr()
+    assert f"skipped {bad.parent}: {bad} cannot be read" in captured.err
+    assert "1 run(s) skipped, 2 drawn" in captured.err
+    (png,) = [Path(line) for line in captured.out.splitlines() if line.strip()]
+    assert png.is_file() and png.stat().st_size > 0

@@ -157,14 +157,19 @@ def policy_kwargs_differences(given: dict[str, Any], stored: dict[str, Any]) -> 
     ]
 
 
+def default_mode(base: int = 0o666) -> int:
+    """The permissions ``open`` / ``mkdir`` would give (``base`` less the umask): 0o666 for files, 0o777 for folders."""
+    umask = os.umask(0)
+    os.umask(umask)
+    return base & ~umask
+
+
 def _new_file_mode(path: pathlib.Path) -> int:
     """The permissions a file written at ``path`` gets: those of the file it replaces, else the umask's default."""
     try:
         return path.stat().st_mode & 0o777
     except FileNotFoundError:
-        umask = os.umask(0)
-        os.umask(umask)
-        return 0o666 & ~umask
+        return default_mode()
 
 
 def replace_atomically(path: str | os.PathLike[str], write: Callable[[BinaryIO], None]) -> pathlib.Path:

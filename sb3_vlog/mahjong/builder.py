@@ -14,7 +14,7 @@ import stat
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 from tqdm import tqdm
 
@@ -25,6 +25,7 @@ from sb3_vlog.mahjong.tenhou import (
     ReplayedGame,
     SkipReason,
     game_identity,
+    hand_identities,
     parse_log,
     read_log_bytes,
     replay_log,
@@ -147,14 +148,57 @@ def _process(path: Path, max_log_bytes: int = DEFAULT_MAX_LOG_BYTES) -> _Outcome
         raise RuntimeError(f"unexpected error while replaying {path}: {type(err).__name__}: {err}") from err
 
 
-def identify_log(path: Path, max_log_bytes: int = DEFAULT_MAX_LOG_BYTES) -> str:
+class LogIdentity(NamedTuple):
     """
-    The game identity of a log file (:func:`~sb3_vlog.mahjong.tenhou.game_identity`), from reading and
-    parsing it only (no replay).
+    What a log file is, from reading and parsing it only (no replay).
+
+    :param game_id: the game's identity (:func:`~sb3_vlog.mahjong.tenhou.game_identity`)
+    :param hand_ids: each hand's identity (:func:`~sb3_vlog.mahjong.tenhou.hand_identities`)
+    """
+
+    game_id: str
+    hand_ids: list[str]
+
+
+def identify_log(path: Path, max_log_bytes: int = DEFAULT_MAX_LOG_BYTES) -> LogIdentity:
+    """
+    The game and hand identities of a log file.
 
     :raises LogSkipped: when the file is not a readable mjlog
     """
-    return game_identity(parse_log(read_log_bytes(path, max_log_bytes)))
+    root = parse_log(read_log_bytes(path, max_log_bytes))
+    return LogIdentity(game_identity(root), hand_identities(root))
+
+
+def pick_unique_games(identities: dict[Path, LogIdentity], order: list[Path]) -> tuple[list[Path], dict[Path, str]]:
+    """
+    The files to replay: one per game, hands being the unit. A file whose hands are all or partly
+    those of another file (a second copy, a copy cut between hands) is a duplicate of the file with
+    the most hands (the first in ``order`` among equals), so no hand is stored twice and the train /
+    validation split, by game, never puts one hand on both sides.
+
+    :param identities: the identities of the readable files
+    :param order: the files in the order the dataset stores them
+    :return: the files kept, in ``order``, and for each duplicate why (naming the file kept)
+    """
+    rank = {path: i for i, path in enumerate(order)}
+    owner_of_hand: dict[str, Path] = {}
+    owner_of_game: dict[str, Path] = {}
+    duplicates: dict[Path, str] = {}
+    for path in sorted(identities, key=lambda p: (-len(identities[p].hand_ids), rank[p])):
+        game_id, hand_ids = identities[path]
+        if game_id in owner_of_game:
+            duplicates[path] = f"the same game as {owner_of_game[game_id]}"
+            continue
+        shared = [h for h in hand_ids if h in owner_of_hand]
+        if shared:
+            duplicates[path] = (
+                f"a part of the game in {owner_of_hand[shared[0]]}: {len(shared)} of its {len(hand_ids)} hand(s) are there"
+            )
+            continue
+        owner_of_game[game_id] = path
+        owner_of_hand.update(dict.fromkeys(hand_ids, path))
+    return [p for p in order if p in identities and p not in duplicates], duplicates
 
 
 def _worker_init() -> None:
@@ -194,8 +238,9 @@ def build_dataset(
     Every argument is checked first; then the dataset is built in a temporary folder beside
     ``out`` and moved in when complete, so a failed, interrupted or killed build leaves an existing
     dataset at ``out`` as it was. Games are stored in file-name order whatever the number of
-    workers. A game seen twice (the same parsed game, however its file is encoded) is stored once;
-    the other copy is listed as a duplicate. Every entry not used is listed in the report.
+    workers. A game seen twice (the same parsed game, however its file is encoded), or a part of
+    it (a copy cut between hands), is stored once, from the copy with the most hands; the others are
+    listed as duplicates, so no hand is stored twice or in both splits. Every entry not used is listed in the report.
 
     :param log_dir: a directory of Tenhou logs (plain or gzip XML, any name), or one log file
     :param out: the dataset directory to create
@@ -224,19 +269,15 @@ def build_dataset(
     files, not_files = scan_log_dir(log_dir)
     # first pass, reading and parsing only: unreadable files and copies of a game need no replay
     early: dict[Path, _Outcome] = {}
-    first_of: dict[str, Path] = {}
-    unique: list[Path] = []
+    identities: dict[Path, LogIdentity] = {}
     for path in tqdm(files, desc="reading logs", unit="log", disable=not progress):
         try:
-            game_id = identify_log(path, max_log_bytes)
+            identities[path] = identify_log(path, max_log_bytes)
         except LogSkipped as err:
             early[path] = _Outcome(path, reason=err.reason, detail=err.detail)
-            continue
-        if game_id in first_of:
-            early[path] = _Outcome(path, reason=SkipReason.DUPLICATE, detail=f"the same game as {first_of[game_id]}")
-        else:
-            first_of[game_id] = path
-            unique.append(path)
+    unique, duplicates = pick_unique_games(identities, files)
+    for path, detail in duplicates.items():
+        early[path] = _Outcome(path, reason=SkipReason.DUPLICATE, detail=detail)
     n_workers = max(1, min((os.cpu_count() or 1) if workers is None else workers, len(unique)))
     decision_points = choice_points = 0
     with DatasetWriter(out, source="tenhou", overwrite=overwrite) as writer:

@@ -21,6 +21,7 @@ from typing import Any
 
 import numpy as np
 
+from sb3_vlog.common.save_util import default_mode
 from sb3_vlog.mahjong.actions import (
     DECISION_TYPE_NAMES,
     N_ACTIONS,
@@ -149,11 +150,17 @@ class DatasetWriter:
             self.abort()
 
     def abort(self) -> None:
-        """Drop the build: remove the temporary folder; ``out_dir`` stays as it was."""
-        for f in self._files.values():
-            f.close()
-        shutil.rmtree(self.build_dir, ignore_errors=True)
-        self.closed = True
+        """
+        Drop the build: remove the temporary folder; ``out_dir`` stays as it was. The folder is
+        removed even when closing its files fails (a full disk makes ``close`` raise as it flushes).
+        """
+        try:
+            for f in self._files.values():
+                with contextlib.suppress(OSError):  # the data is dropped anyway
+                    f.close()
+        finally:
+            shutil.rmtree(self.build_dir, ignore_errors=True)
+            self.closed = True
 
     def add_game(self, records: GameRecords, source: str, sha1: str, game_id: str | None = None, **extra: Any) -> None:
         """
@@ -327,4 +334,5 @@ class DatasetWriter:
         else:
             if out.is_dir():
                 out.rmdir()
+            os.chmod(self.build_dir, default_mode(0o777))  # mkdtemp's folder is 0700; a dataset is the user's usual
             os.rename(self.build_dir, out)

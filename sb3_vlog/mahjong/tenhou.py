@@ -31,7 +31,7 @@ import tempfile
 import types
 import xml.etree.ElementTree as ET
 import zlib
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from enum import Enum
 from pathlib import Path
@@ -59,7 +59,8 @@ class SkipReason(str, Enum):
     REPLAY_MISMATCH = "replay-mismatch"
     """the engine disagrees with the log (an action it refuses, other scores, a hand that does not end)"""
     DUPLICATE = "duplicate"
-    """the same game (the same parsed XML: elements and attributes) as a file already used"""
+    """the same game (the same parsed XML: elements and attributes) as a file already used, or a part
+    of it (a copy cut between hands: hands already used)"""
     NO_HANDS = "no-hands"
     """a valid log without a single hand"""
     TOO_LARGE = "too-large"
@@ -228,6 +229,18 @@ def rules_of(root: ET.Element) -> GameRules:
         raise LogSkipped(SkipReason.CORRUPT, f"<GO type={go.get('type')!r}> is not an integer") from None
 
 
+def _identity(elements: Iterable[ET.Element]) -> str:
+    """SHA-1 of ``elements`` and everything inside them, in document order, each as its tag and its sorted attributes."""
+    digest = hashlib.sha1()
+    for top in elements:
+        for element in top.iter():
+            digest.update(element.tag.encode())
+            for name, value in sorted(element.attrib.items()):
+                digest.update(b"\x00" + name.encode() + b"=" + value.encode())
+            digest.update(b"\x01")
+    return digest.hexdigest()
+
+
 def game_identity(root: ET.Element) -> str:
     """
     The identity of a parsed game: SHA-1 of its elements in document order, each as its tag and
@@ -237,13 +250,20 @@ def game_identity(root: ET.Element) -> str:
     :param root: the parsed ``<mjloggm>`` element
     :return: 40 hex digits
     """
-    digest = hashlib.sha1()
-    for element in root.iter():
-        digest.update(element.tag.encode())
-        for name, value in sorted(element.attrib.items()):
-            digest.update(b"\x00" + name.encode() + b"=" + value.encode())
-        digest.update(b"\x01")
-    return digest.hexdigest()
+    return _identity([root])
+
+
+def hand_identities(root: ET.Element) -> list[str]:
+    """
+    The identity of each hand of a parsed game: SHA-1 of its elements (from its ``<INIT>``, which
+    holds the wall's seed, the scores and the dealt tiles, to the next one), as :func:`game_identity`
+    reads them. A copy of a game cut between hands, or holding some of its hands, shares their
+    identities, so the dataset builder can tell it is a part of that game.
+
+    :param root: the parsed ``<mjloggm>`` element
+    :return: one 40-hex-digit identity per hand, in order
+    """
+    return [_identity(hand) for hand in _hands_of(root)[1]]
 
 
 @dataclass

@@ -95,7 +95,7 @@ def test_a_failed_build_leaves_the_old_dataset(old_dataset: Path, tmp_path: Path
     for name in ("a.xml", "b.xml"):
         (logs / name).write_text("<mjloggm><GO type='169'/><INIT/></mjloggm>")
     before = _snapshot(old_dataset)
-    monkeypatch.setattr(builder, "identify_log", lambda path, max_log_bytes: str(path))  # two "games"
+    monkeypatch.setattr(builder, "identify_log", lambda path, max_log_bytes: builder.LogIdentity(str(path), [str(path)]))
 
     def crash(path: Path, max_log_bytes: int) -> None:
         raise RuntimeError("the replayer crashed")
@@ -240,3 +240,73 @@ def test_out_of_range_rows_and_bad_reward_scale(selfplay_dataset: Path) -> None:
         ds.get(np.array([0, len(ds)]))
     with pytest.raises(ValueError, match="reward_scale must be finite"):
         MahjongDataset(selfplay_dataset, reward_scale=float("nan"))
+
+
+def _cut_between_hands(text: bytes, hands: int) -> bytes:
+    """The log with only its first ``hands`` hands, as a copy cut between two hands."""
+    import xml.etree.ElementTree as ET
+
+    root = parse_log(text)
+    kept, seen = [], 0
+    for child in list(root):
+        seen += child.tag == "INIT"
+        if seen <= hands:
+            kept.append(child)
+    for child in list(root):
+        root.remove(child)
+    root.extend(kept)
+    return ET.tostring(root)
+
+
+def test_a_copy_cut_between_hands_is_a_duplicate_and_no_hand_is_in_both_splits(
+    tenhou_logs: list[Path], tmp_path: Path
+) -> None:
+    from sb3_vlog.mahjong.tenhou import hand_identities
+
+    logs = tmp_path / "logs"
+    logs.mkdir()
+    full = tenhou_logs[0].read_bytes()
+    (logs / "a_cut.xml").write_bytes(_cut_between_hands(full, 2))  # first in name order, the shorter copy
+    (logs / "b_full.xml").write_bytes(full)
+    shutil.copy(tenhou_logs[2], logs / "c_other.xml")
+    cut_hands = hand_identities(parse_log((logs / "a_cut.xml").read_bytes()))
+    full_hands = hand_identities(parse_log(full))
+    assert len(cut_hands) == 2 and cut_hands == full_hands[:2] and len(full_hands) > 2
+    meta = build_dataset(logs, tmp_path / "ds", workers=1, validation_fraction=0.5, progress=False)
+    assert sorted(Path(g["source"]).name for g in meta["games"]) == ["b_full.xml", "c_other.xml"]
+    (dup,) = meta["skipped"]
+    assert Path(dup["file"]).name == "a_cut.xml" and dup["reason"] == "duplicate"
+    assert f"a part of the game in {logs / 'b_full.xml'}: 2 of its 2 hand(s) are there" in dup["detail"]
+    # every stored hand is in one game only, so the split by game never puts a hand on both sides
+    hands_by_split: dict[str, set[str]] = {"train": set(), "validation": set()}
+    for game in meta["games"]:
+        ids = hand_identities(parse_log(read_log_bytes(Path(game["source"]))))
+        assert not hands_by_split[game["split"]] & set(ids)
+        hands_by_split[game["split"]] |= set(ids)
+    assert not hands_by_split["train"] & hands_by_split["validation"]
+
+
+def test_a_build_whose_files_fail_to_close_still_removes_its_temporary_folder(tmp_path: Path) -> None:
+    from sb3_vlog.mahjong.dataset import DatasetWriter
+
+    class FullDisk:
+        def close(self) -> None:
+            raise OSError(28, "No space left on device")
+
+    writer = DatasetWriter(tmp_path / "ds", source="selfplay")
+    name = next(iter(writer._files))
+    writer._files[name].close()
+    writer._files[name] = FullDisk()  # type: ignore[assignment]
+    with pytest.raises(RuntimeError, match="the build failed"), writer:
+        raise RuntimeError("the build failed")
+    assert not writer.build_dir.exists() and _no_build_folders(tmp_path)
+    assert not (tmp_path / "ds").exists()
+
+
+def test_a_built_dataset_folder_has_the_users_usual_permissions(tmp_path: Path) -> None:
+    from sb3_vlog.common.save_util import default_mode
+
+    out = tmp_path / "ds"
+    generate_selfplay_dataset(out, n_games=2, hands_per_game=1, seed=0, validation_fraction=0.5)
+    assert out.stat().st_mode & 0o777 == default_mode(0o777)
+    assert all(p.stat().st_mode & 0o777 == default_mode() for p in out.iterdir())

@@ -56,8 +56,9 @@ def _add_trust_module(p: argparse.ArgumentParser) -> None:
         action="append",
         default=[],
         metavar="NAME",
-        help="a module outside sb3_vlog that a model file may name (its class); by default only sb3_vlog's are imported. "
-        "Model files run code when loaded: load only files you trust.",
+        help="a module outside sb3_vlog whose classes a model file may name (imported when it does); by default only "
+        "sb3_vlog's, SB3's, gymnasium's spaces and torch's layers. This command reads the file's pickled entries "
+        "without running code from it (see sb3_vlog.common.safe_load for what is and is not covered).",
     )
 
 
@@ -332,7 +333,7 @@ def _run_accuracy(args: argparse.Namespace) -> int:
     dataset = MahjongDataset(args.dataset, device="cpu", verify=args.verify)
     if dataset.n_records(args.split) == 0:
         raise ValueError(f"the {args.split!r} split of {args.dataset} has no records.")
-    model = load_model(args.model, device=args.device, trusted_modules=args.trust_module)
+    model = load_model(args.model, device=args.device, trusted_modules=args.trust_module, safe=True)
     check_finite_parameters(model.policy, args.model)  # a diverged model's argmax is action 0 everywhere
     report = evaluate_accuracy(
         model, dataset, args.split, batch_size=args.batch_size, max_records=args.max_records, progress=args.progress

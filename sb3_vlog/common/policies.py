@@ -332,10 +332,10 @@ class GuidedQPolicy(BasePolicy):
             actions are never returned
         :return: the action(s) and ``state``
         """
-        acting = self.acting_observation(observation)
+        acting = self.acting_observation(observation)  # type: ignore[arg-type]
         check_finite_observation(acting, type(self).__name__)
         self.set_training_mode(False)
-        obs_tensor, vectorized = self.obs_to_tensor(acting)  # type: ignore[arg-type]
+        obs_tensor, vectorized = self.obs_to_tensor(acting)
         n_batch = next(iter(obs_tensor.values())).shape[0]  # type: ignore[union-attr]
         masks = None
         if action_masks is not None:

@@ -23,7 +23,7 @@ import tempfile
 import warnings
 import zipfile
 from collections.abc import Callable
-from typing import Any, BinaryIO
+from typing import Any
 
 SAVED_CLASS_KEY = "sb3_vlog_class"
 """The entry of a saved model's ``data`` that names the algorithm class that saved it."""
@@ -172,7 +172,7 @@ def _new_file_mode(path: pathlib.Path) -> int:
         return default_mode()
 
 
-def replace_atomically(path: str | os.PathLike[str], write: Callable[[BinaryIO], None]) -> pathlib.Path:
+def replace_atomically(path: str | os.PathLike[str], write: Callable[[io.BufferedIOBase], None]) -> pathlib.Path:
     """
     Write a file through ``write`` into a temporary file beside ``path``, then rename it over
     ``path``: a reader sees the old file or the new one, never a part, and a write that fails (a
@@ -204,13 +204,13 @@ def write_json(path: str | os.PathLike[str], value: Any) -> pathlib.Path:
     """Write ``value`` as indented JSON to ``path``, atomically (see :func:`replace_atomically`)."""
     text = json.dumps(value, indent=2).encode()
 
-    def write(file: BinaryIO) -> None:
+    def write(file: io.BufferedIOBase) -> None:
         file.write(text)
 
     return replace_atomically(path, write)
 
 
-def save_model_atomically(save: Callable[[BinaryIO], None], path: str | os.PathLike[str] | io.BufferedIOBase) -> None:
+def save_model_atomically(save: Callable[[io.BufferedIOBase], None], path: str | os.PathLike[str] | io.BufferedIOBase) -> None:
     """
     SB3's ``save`` of a model, made atomic for a path (see :func:`replace_atomically`): SB3 writes
     ``path`` in place, so a failed save (a full disk) destroyed the previous file.

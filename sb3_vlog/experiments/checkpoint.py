@@ -17,6 +17,7 @@ is written beside the old one and swapped in only once complete.
 
 from __future__ import annotations
 
+import io
 import pickle
 import random
 import shutil
@@ -24,7 +25,7 @@ import time
 import warnings
 import zipfile
 from pathlib import Path
-from typing import Any, BinaryIO
+from typing import Any
 
 import cloudpickle
 import numpy as np
@@ -34,6 +35,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.monitor import Monitor, ResultsWriter
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 
+from sb3_vlog.common.safe_load import safe_custom_objects
 from sb3_vlog.common.save_util import replace_atomically
 from sb3_vlog.experiments.evaluation import PaperEvalCallback
 
@@ -218,7 +220,9 @@ def load_checkpoint_model(run_dir: Path, algo_class: type[BaseAlgorithm], env: A
     """
     model_path = run_dir / CHECKPOINT_DIR / "model.zip"
     try:
-        model = algo_class.load(model_path, env=env, device=device, force_reset=False)
+        # the pickled entries are read without running code from the file (sb3_vlog.common.safe_load)
+        custom_objects = safe_custom_objects(model_path)
+        model = algo_class.load(model_path, env=env, device=device, force_reset=False, custom_objects=custom_objects)
     except (OSError, EOFError, KeyError, ValueError, zipfile.BadZipFile, pickle.UnpicklingError, RuntimeError) as err:
         if isinstance(err, FileNotFoundError) and not model_path.exists():
             raise FileNotFoundError(damaged_checkpoint_message(model_path, "it is missing")) from None
@@ -280,7 +284,7 @@ def truncate_monitor_csv(path: str | Path, rows: int) -> None:
         )
     text = "".join(lines[: header + rows]).encode()
 
-    def write(file: BinaryIO) -> None:
+    def write(file: io.BufferedIOBase) -> None:
         file.write(text)
 
     replace_atomically(path, write)

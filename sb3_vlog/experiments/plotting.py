@@ -11,6 +11,8 @@ from pathlib import Path
 import numpy as np
 import torch as th
 
+from sb3_vlog.common.safe_load import safe_custom_objects
+
 
 @dataclass
 class RunCurve:
@@ -304,7 +306,10 @@ def plot_maze_pca(runs: list[RunCurve], out_dir: str | Path) -> list[Path]:
         ax.set_axis_off()
     for ax, (name, run) in zip(axes.flat, sorted(maze_runs.items()), strict=False):
         assert run.model_path is not None  # kept above only when it has one
-        model = get_method(run.algo).algo_class.load(run.model_path, device="cpu")
+        # no code from the file runs (see sb3_vlog.common.safe_load)
+        model = get_method(run.algo).algo_class.load(
+            run.model_path, device="cpu", custom_objects=safe_custom_objects(run.model_path)
+        )
         z, dist, cells = maze_latents(model, return_cells=True)
         xy = pca_2d(z)
         points = ax.scatter(xy[:, 0], xy[:, 1], c=dist, cmap="viridis", s=4)

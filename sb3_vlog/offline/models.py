@@ -8,8 +8,8 @@ same Dict observations and action masks as online.
 
 from __future__ import annotations
 
+import base64
 import importlib
-import json
 import os
 from collections.abc import Iterable
 from pathlib import Path
@@ -20,6 +20,7 @@ from stable_baselines3.common.base_class import BaseAlgorithm
 
 from sb3_vlog.common.base import GuidedDQNBase
 from sb3_vlog.common.deprecation import renamed_attributes
+from sb3_vlog.common.safe_load import safe_custom_objects, safe_unpickle
 from sb3_vlog.common.save_util import SAVED_CLASS_KEY, policy_module_of, read_saved_data
 from sb3_vlog.common.settings import merge
 from sb3_vlog.common.trust import check_trusted
@@ -169,9 +170,10 @@ def model_class_of(path: str | os.PathLike[str], trusted_modules: Iterable[str] 
     serialized = policy.get(":serialized:") if isinstance(policy, dict) else None
     if serialized is not None and module is not None:
         check_trusted(module, trusted_modules, f"the model file {path} (its policy class)")  # unpickling imports it
-        from stable_baselines3.common.save_util import json_to_data
-
-        policy_cls = json_to_data(json.dumps({"policy_class": policy}))["policy_class"]
+        try:  # no code from the file runs (sb3_vlog.common.safe_load)
+            policy_cls = safe_unpickle(base64.b64decode(serialized), trusted_modules)
+        except Exception as err:
+            raise ValueError(f"{path}: its policy class cannot be read without running code from the file: {err}") from None
         candidates = {
             spec.algo_class
             for spec in METHODS.values()
@@ -188,7 +190,11 @@ def model_class_of(path: str | os.PathLike[str], trusted_modules: Iterable[str] 
 
 
 def load_model(
-    path: str | os.PathLike[str], device: str = "auto", trusted_modules: Iterable[str] = (), **kwargs: Any
+    path: str | os.PathLike[str],
+    device: str = "auto",
+    trusted_modules: Iterable[str] = (),
+    safe: bool = False,
+    **kwargs: Any,
 ) -> GuidedDQNBase:
     """
     Load a saved sb3_vlog model without knowing its class.
@@ -196,17 +202,24 @@ def load_model(
     .. warning::
 
         A saved model holds cloudpickled entries that run code when loaded (as in SB3): load only
-        files you trust.
+        files you trust, or pass ``safe=True``.
 
     :param path: the ``.zip`` written by ``model.save`` (e.g. an offline run's ``model.zip``)
     :param device: torch device
     :param trusted_modules: modules outside sb3_vlog the file may name (see :func:`model_class_of`)
+    :param safe: read the pickled entries without running code from the file
+        (:func:`~sb3_vlog.common.safe_load.safe_custom_objects`, as the CLI's loaders do); the
+        ``custom_objects`` given win over them
     :param kwargs: more arguments of ``load`` (``env``, ``custom_objects``, ...)
     :raises FileNotFoundError: when the file does not exist
+    :raises ValueError: with ``safe=True``, naming an entry that cannot be read without running code
     """
     if not Path(path).is_file():
         raise FileNotFoundError(f"no saved model at {path}.")
-    return model_class_of(path, trusted_modules).load(Path(path), device=device, **kwargs)
+    cls = model_class_of(path, trusted_modules)
+    if safe:
+        kwargs["custom_objects"] = {**safe_custom_objects(path, trusted_modules), **(kwargs.get("custom_objects") or {})}
+    return cls.load(Path(path), device=device, **kwargs)
 
 
 def load_arena_player(path: str | os.PathLike[str], trusted_modules: Iterable[str] = ()) -> GuidedDQNBase:
@@ -218,7 +231,7 @@ def load_arena_player(path: str | os.PathLike[str], trusted_modules: Iterable[st
     :param path: the saved zip
     :param trusted_modules: modules outside sb3_vlog the file may name
     """
-    return load_model(path, device="cpu", trusted_modules=trusted_modules)
+    return load_model(path, device="cpu", trusted_modules=trusted_modules, safe=True)
 
 
 __getattr__ = renamed_attributes(__name__, {"load_player": "load_arena_player"}, globals())

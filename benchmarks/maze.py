@@ -91,13 +91,21 @@ def relapses(rates: np.ndarray, level: float = 0.9) -> str:
 
 
 def print_per_seed(by_algo: dict[str, list], width: int, cell: Callable[[np.ndarray, np.ndarray], str]) -> None:
-    """One line per method: ``cell(timesteps, success rates)`` of each seed, greedy (epsilon-greedy)."""
+    """
+    One line per method: ``cell(timesteps, success rates)`` of each seed, as
+    ``greedy (epsilon-greedy) [deterministic greedy]``; the last is shown only where it is another
+    policy than the greedy one (VLOG sampling its latent when greedy: the prior mean's greedy policy).
+    """
     for algo, algo_runs in sorted(by_algo.items()):
         cells = []
         for run in sorted(algo_runs, key=lambda r: r.seed):
             greedy = cell(run.timesteps, run.success_rates) if run.success_rates is not None else "-"
             eps = cell(run.timesteps, run.eps_success_rates) if run.eps_success_rates is not None else "-"
-            cells.append(f"seed {run.seed}: {greedy} ({eps})")
+            text = f"seed {run.seed}: {greedy} ({eps})"
+            if run.greedy_samples_latent:
+                rates = run.deterministic_success_rates
+                text += f" [{cell(run.timesteps, rates) if rates is not None else 'not evaluated'}]"
+            cells.append(text)
         print(f"  {algo:<{width}}" + "; ".join(cells))
 
 
@@ -131,9 +139,13 @@ def report(out: Path, max_episode_steps: int, label_by: str = "algo") -> None:
             f"{algo:<{w}}{len(algo_runs):>6}{f'{min(steps):,}-{max(steps):,}':>20}{mean_sem(finals):>15}"
             f"{mean_sem(eps):>18}{mean_sem(means):>14}{f'{reached}/{episodes}':>27}{wall:>12}"
         )
-    print("per seed: first evaluation with greedy success >= 0.9 (epsilon-greedy):")
+    print(
+        "(greedy: a VLOG run sampling its latent acts on a prior sample also when greedy, the authors' protocol; "
+        "[...]: its deterministic greedy policy, the prior mean, for comparison with another method's greedy argmax)"
+    )
+    print("per seed: first evaluation with greedy success >= 0.9 (epsilon-greedy) [prior-mean greedy]:")
     print_per_seed(by_algo, w, first_solved)
-    print("per seed: after that, greedy (epsilon-greedy) evaluations below 0.9 / evaluations:")
+    print("per seed: after that, greedy (epsilon-greedy) [prior-mean greedy] evaluations below 0.9 / evaluations:")
     print_per_seed(by_algo, w, lambda _, rates: relapses(rates))
     window = 100_000
     print(f"training episodes that reached the goal per {window:,} env steps (reached/ended):")

@@ -26,6 +26,17 @@ class RunCurve:
     eps_success_rates: np.ndarray | None = None
     label: str | None = None
     """What figures and tables call the run's group (default: its method)."""
+    mean_success_rates: np.ndarray | None = None
+    """Success of the greedy policy on the prior mean (the ``prior_mean`` protocol of a VLOG run whose
+    greedy evaluation samples its latent), else None."""
+    greedy_samples_latent: bool = False
+    """Whether the run's greedy evaluation sampled the latent (``deterministic_latent="sample"``)."""
+
+    @property
+    def deterministic_success_rates(self) -> np.ndarray | None:
+        """The success of the run's deterministic greedy policy: the prior mean's for a VLOG run that
+        samples when greedy (None if it was not evaluated), else the greedy evaluation's."""
+        return self.mean_success_rates if self.greedy_samples_latent else self.success_rates
 
     @property
     def name(self) -> str:
@@ -67,6 +78,8 @@ def find_runs(paths: Iterable[str | Path], label_by: str = "algo") -> list[RunCu
             data = np.load(evaluations)
             successes = data["successes"] if "successes" in data.files and data["successes"].size else None
             eps = data["eps_successes"] if "eps_successes" in data.files and data["eps_successes"].size else None
+            prior_mean = data["mean_successes"] if "mean_successes" in data.files and data["mean_successes"].size else None
+            policy_kwargs = (config.get("hyperparams") or {}).get("policy_kwargs") or {}
             runs.append(
                 RunCurve(
                     run_dir=run_dir,
@@ -78,6 +91,8 @@ def find_runs(paths: Iterable[str | Path], label_by: str = "algo") -> list[RunCu
                     success_rates=successes.mean(axis=1) if successes is not None else None,
                     eps_success_rates=eps.mean(axis=1) if eps is not None else None,
                     label=run_dir.parent.relative_to(root).as_posix() if label_by == "dir" else None,
+                    mean_success_rates=prior_mean.mean(axis=1) if prior_mean is not None else None,
+                    greedy_samples_latent=policy_kwargs.get("deterministic_latent") == "sample",
                 )
             )
     if not runs:

@@ -43,7 +43,10 @@ def test_maze_benchmark_runs_in_parallel_and_reports(tmp_path: Path) -> None:
         assert (tmp_path / name).stat().st_size > 1000, name
     report = benchmark_output("maze.py", "--report", *common)
     assert re.search(r"^baseline\s+1\s", report, re.MULTILINE)
-    assert re.search(r"^  vlog\s+seed 0: (-|[0-9]+/[0-9]+) \((-|[0-9]+/[0-9]+)\)$", report.split("below 0.9")[1], re.MULTILINE)
+    relapse_lines = report.split("below 0.9")[1]
+    # VLOG samples its latent when greedy (the authors' protocol): its prior-mean greedy policy is reported beside it
+    assert re.search(r"^  vlog\s+seed 0: (-|[0-9]+/[0-9]+) \((-|[0-9]+/[0-9]+)\) \[(-|[0-9]+/[0-9]+)\]$", relapse_lines, re.M)
+    assert re.search(r"^  baseline\s+seed 0: (-|[0-9]+/[0-9]+) \((-|[0-9]+/[0-9]+)\)$", relapse_lines, re.M)
     check = benchmark_output("maze_policy_check.py", str(tmp_path / "vlog" / "seed_0"), str(tmp_path / "baseline" / "seed_0"))
     fractions = [float(v) for v in re.findall(r"^  (?:prior mean|executor)\s+([0-9.]+) of the readings$", check, re.MULTILINE)]
     assert len(fractions) == 2 and all(0.0 <= f <= 1.0 for f in fractions), check

@@ -53,7 +53,7 @@ def eval_protocols(model: BaseAlgorithm) -> tuple[str, ...]:
     policy is measured too.
     """
     net = getattr(model.policy, "q_net", None)
-    return (*PROTOCOLS, "prior_mean") if getattr(net, "deterministic_latent", None) == "sample" else PROTOCOLS
+    return ALL_PROTOCOLS if getattr(net, "deterministic_latent", None) == "sample" else PROTOCOLS
 
 
 @contextlib.contextmanager

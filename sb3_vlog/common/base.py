@@ -32,7 +32,6 @@ from sb3_vlog.common.buffers import (
     next_action_masks_of,
 )
 from sb3_vlog.common.compact_buffer import CompactDictReplayBuffer, compact_buffer_supported
-from sb3_vlog.common.deprecation import renamed_attributes
 from sb3_vlog.common.guards import check_finite_logs, check_int, check_range
 from sb3_vlog.common.masking import check_action_masks, get_action_masks, is_masking_supported, sample_valid_actions
 from sb3_vlog.common.oracle import DEFAULT_ORACLE_KEYS, ObservationSplit, normalize_oracle_keys
@@ -597,6 +596,3 @@ class GuidedDQNBase(DQN):
         attributes given to ``load``: a class fills in options that older files lack (VLOG's
         ``prior_kl_scale``).
         """
-
-
-__getattr__ = renamed_attributes(__name__, {"OracleDQNBase": "GuidedDQNBase"}, globals())

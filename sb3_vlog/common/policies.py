@@ -21,7 +21,6 @@ from stable_baselines3.common.torch_layers import BaseFeaturesExtractor, Combine
 from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
 from torch import nn
 
-from sb3_vlog.common.deprecation import renamed_attributes
 from sb3_vlog.common.latent import DeterministicLatentHead
 from sb3_vlog.common.masking import apply_action_mask, check_action_masks
 from sb3_vlog.common.oracle import DEFAULT_ORACLE_KEYS, ObservationSplit
@@ -524,6 +523,3 @@ class DeterministicQPolicy(GuidedQPolicy):
             normalize_images=self.normalize_images,
         )
         return net.to(self.device)
-
-
-__getattr__ = renamed_attributes(__name__, {"OracleQPolicy": "GuidedQPolicy", "OracleQNetwork": "GuidedQNetwork"}, globals())

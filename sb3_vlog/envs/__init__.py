@@ -24,7 +24,6 @@ from typing import Any
 
 from gymnasium.envs.registration import register, registry
 
-from sb3_vlog.common.deprecation import renamed_attributes
 from sb3_vlog.envs._optional import ENVS_EXTRA_HINT
 from sb3_vlog.envs.mahjong import SingleSeatMahjongEnv
 from sb3_vlog.envs.maze import MazeEnv
@@ -62,7 +61,6 @@ def register_envs() -> None:
 
 register_envs()
 
-__getattr__ = renamed_attributes(__name__, {"MahjongEnv": "SingleSeatMahjongEnv"}, globals())
 
 __all__ = [
     "ENVS_EXTRA_HINT",

@@ -23,7 +23,6 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from sb3_vlog.common.deprecation import renamed_attributes
 from sb3_vlog.envs._optional import import_optional
 
 N_TILE_TYPES = 34
@@ -367,7 +366,3 @@ class SingleSeatMahjongEnv(gym.Env):
         players = self._table.t.players
         names = ["seat 0 (agent)", "seat 1", "seat 2", "seat 3"]
         return "\n".join(f"[{name}]\n{players[i].to_string()}" for i, name in enumerate(names))
-
-
-# The old name said "MahjongEnv", which is also pymahjong's four-seat table.
-__getattr__ = renamed_attributes(__name__, {"MahjongEnv": "SingleSeatMahjongEnv"}, globals())

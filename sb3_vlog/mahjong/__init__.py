@@ -3,7 +3,6 @@
 Needs ``pymahjong`` (``pip install 'sb3-vlog[envs]'``). See ``docs/mahjong.md``.
 """
 
-from sb3_vlog.common.deprecation import renamed_attributes
 from sb3_vlog.envs.mahjong_table import SeededMahjongEnv
 from sb3_vlog.mahjong.arena import RandomPlayer, make_player, run_arena
 from sb3_vlog.mahjong.augment import TileAugmenter
@@ -26,5 +25,3 @@ __all__ = [
     "replay_log",
     "run_arena",
 ]
-
-__getattr__ = renamed_attributes(__name__, {"load_player": "make_player"}, globals())

@@ -42,7 +42,6 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
-from sb3_vlog.common.deprecation import renamed_attributes
 from sb3_vlog.envs.mahjong_table import SeededMahjongEnv, hand_seed
 from sb3_vlog.mahjong.arena_stats import ArenaResult
 from sb3_vlog.mahjong.arena_stats import format_summary as format_summary
@@ -227,6 +226,3 @@ def run_arena(
                 bar.update(1)
     bar.close()
     return result
-
-
-__getattr__ = renamed_attributes(__name__, {"load_player": "make_player"}, globals())

@@ -5,7 +5,6 @@ spaces; each method's ``value_terms`` gives Q, the TD target and its regularizer
 objectives add the CQL term or replace the TD loss by a cross-entropy. See ``docs/mahjong.md``.
 """
 
-from sb3_vlog.common.deprecation import renamed_attributes
 from sb3_vlog.offline.accuracy import AccuracyReport, evaluate_accuracy, format_accuracy
 from sb3_vlog.offline.models import (
     OFFLINE_HYPERPARAMS,
@@ -37,5 +36,3 @@ __all__ = [
     "run_offline",
     "train_offline",
 ]
-
-__getattr__ = renamed_attributes(__name__, {"load_player": "load_arena_player"}, globals())

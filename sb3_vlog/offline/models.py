@@ -19,7 +19,6 @@ from gymnasium import spaces
 from stable_baselines3.common.base_class import BaseAlgorithm
 
 from sb3_vlog.common.base import GuidedDQNBase
-from sb3_vlog.common.deprecation import renamed_attributes
 from sb3_vlog.common.save_util import SAVED_CLASS_KEY, policy_module_of, read_saved_data
 from sb3_vlog.common.settings import merge
 from sb3_vlog.common.trust import check_trusted
@@ -219,6 +218,3 @@ def load_arena_player(path: str | os.PathLike[str], trusted_modules: Iterable[st
     :param trusted_modules: modules outside sb3_vlog the file may name
     """
     return load_model(path, device="cpu", trusted_modules=trusted_modules)
-
-
-__getattr__ = renamed_attributes(__name__, {"load_player": "load_arena_player"}, globals())

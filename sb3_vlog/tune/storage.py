@@ -162,6 +162,32 @@ def journal_path(url: str) -> str | None:
     return path
 
 
+def sqlite_path(url: str) -> str | None:
+    """
+    The database file of a SQLite URL, as the sqlite3 driver opens it, else ``None``.
+
+    ``sqlite:///studies.db`` (relative) and ``sqlite:////abs/studies.db`` name the path after
+    ``:///``; the URI form ``sqlite:///file:PATH?mode=ro&uri=true`` names ``PATH`` (``file:`` and
+    the query are SQLite's, not part of the file name). ``sqlite://`` and ``:memory:`` give ``""``.
+    """
+    url = normalize_storage_url(url)
+    if not url.startswith("sqlite"):
+        return None
+    database, _, query = url.split("://", 1)[-1].removeprefix("/").partition("?")
+    if re.search(r"(^|&)uri=(true|1)(&|$)", query, re.I) and database.startswith("file:"):
+        from urllib.parse import unquote
+
+        database = unquote(database.removeprefix("file:"))
+        if database.startswith("///"):  # file:///abs/path
+            database = database[2:]
+    return "" if database == ":memory:" else database
+
+
+def _read_only_sqlite(url: str) -> bool:
+    """Whether a SQLite URL opens its file read-only (``?mode=ro`` of the URI form)."""
+    return re.search(r"[?&]mode=ro(&|$)", url, re.I) is not None
+
+
 class FlockJournalLock(BaseJournalFileLock):
     """
     The write lock of a journal file as an ``flock`` on ``FILE.flock``: the kernel releases it when
@@ -339,9 +365,9 @@ def make_storage(
     is_sqlite = url.startswith("sqlite")
     if is_sqlite:
         engine_kwargs["connect_args"] = {"timeout": 120}
-        file = url.split(":///", 1)[-1]
-        if file and file != ":memory:" and os.path.dirname(file):
-            os.makedirs(os.path.dirname(file), exist_ok=True)
+        directory = os.path.dirname(sqlite_path(url) or "")
+        if directory and not _read_only_sqlite(url):  # a read-only database is opened, never made
+            os.makedirs(directory, exist_ok=True)
     else:
         engine_kwargs["pool_pre_ping"] = True
     kwargs: dict[str, Any] = {}

@@ -120,3 +120,38 @@ def test_an_interrupted_trial_is_failed_and_queued_again_and_retries_are_bounded
     assert len(study.trials) == 3 and study.trials[-1].system_attrs["retry_history"] == [0, 1]
     requeue(study, study.trials[-1])
     assert len(study.trials) == 3
+
+
+@pytest.mark.parametrize("form", ["plain", "uri", "uri-read-only"])
+def test_a_sqlite_storage_creates_nothing_outside_its_database_path(
+    form: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    work = tmp_path / "work"
+    work.mkdir()
+    monkeypatch.chdir(work)  # anything made relative to the working directory would land here
+    db = tmp_path / "data" / "s.db"
+    if form == "uri-read-only":
+        st.make_storage(f"sqlite:///{db}", None, None)  # the database exists, then is opened read-only
+    before = {p for p in tmp_path.rglob("*")}
+    url = {
+        "plain": f"sqlite:///{db}",
+        "uri": f"sqlite:///file:{db}?uri=true",
+        "uri-read-only": f"sqlite:///file:{db}?mode=ro&uri=true",
+    }[form]
+    st.make_storage(url, None, None)
+    made = {p for p in tmp_path.rglob("*")} - before
+    assert list(work.iterdir()) == []  # e.g. no file:/... directory tree in the working directory
+    assert made <= {db.parent, db}, sorted(map(str, made))
+    assert db.is_file()
+    assert st.sqlite_path(url) == str(db)
+
+
+def test_sqlite_path_of_each_url_form() -> None:
+    assert st.sqlite_path("sqlite:///studies.db") == "studies.db"
+    assert st.sqlite_path("sqlite:////abs/studies.db") == "/abs/studies.db"
+    assert st.sqlite_path("sqlite:///file:/abs/a%20b.db?mode=ro&uri=true") == "/abs/a b.db"
+    assert st.sqlite_path("sqlite:///file:rel.db?uri=true") == "rel.db"
+    assert st.sqlite_path("sqlite:///file:x.db") == "file:x.db"  # without uri=true, "file:" is part of the name
+    assert st.sqlite_path("sqlite://") == ""
+    assert st.sqlite_path("journal:///j.log") is None
+    assert st.sqlite_path("studies.db") == "studies.db"

@@ -36,7 +36,7 @@ test: lint type docs pytest
 
 # the README's main job: VLOG against its comparisons on the oracle-hint bandit, 8 seeds (prints a table, writes a PNG)
 main: setup
-	$(PY) benchmarks/hint_bandit.py --seeds 8 --out runs/hint_bandit
+	$(PY) benchmarks/hint_bandit.py --seeds 0-7 --out runs/hint_bandit
 
 benchmarks: setup
 	$(PY) benchmarks/memory.py

@@ -17,7 +17,7 @@ the final difference asym - ppo with its SEM (paired by seed) and the areas unde
 Usage::
 
     python benchmarks/asym_ppo.py                                  # 5 seeds, 12,288 steps
-    python benchmarks/asym_ppo.py --seeds 10 --steps 24576 --noise 1.0 --gae-lambda 0.8
+    python benchmarks/asym_ppo.py --seeds 0-9 --steps 24576 --noise 1.0 --gae-lambda 0.8
 """
 
 from __future__ import annotations
@@ -27,12 +27,12 @@ import time
 from typing import Any
 
 import numpy as np
-import torch as th
 from gymnasium.wrappers import FilterObservation
 from stable_baselines3 import PPO
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.env_util import make_vec_env
 
+from sb3_vlog.commands.parsing import CommandParser, add_seeds, add_threads, set_threads
 from sb3_vlog.envs.point_mass import NoisyPointMassEnv
 from sb3_vlog.ppo import AsymmetricPPO
 
@@ -81,15 +81,15 @@ def run(args: argparse.Namespace) -> dict[str, np.ndarray]:
         gae_lambda=args.gae_lambda,
     )
     n_evals = args.steps // args.eval_every
-    curves = {m: np.zeros((args.seeds, n_evals)) for m in METHODS}
+    curves = {m: np.zeros((len(args.seeds), n_evals)) for m in METHODS}
     for method in METHODS:
         started = time.perf_counter()
-        for seed in range(args.seeds):
+        for row, seed in enumerate(args.seeds):
             model = make_model(method, seed, env_kwargs, args.n_envs, hyperparams)
             for i in range(n_evals):
                 model.learn(args.eval_every, reset_num_timesteps=False)
-                curves[method][seed, i] = evaluate(model, env_kwargs, args.episodes, seed=100_000 + 1_000 * seed)
-        print(f"# {method}: {args.seeds} seeds in {time.perf_counter() - started:.0f} s", flush=True)
+                curves[method][row, i] = evaluate(model, env_kwargs, args.episodes, seed=100_000 + 1_000 * seed)
+        print(f"# {method}: {len(args.seeds)} seeds in {time.perf_counter() - started:.0f} s", flush=True)
     return curves
 
 
@@ -109,9 +109,10 @@ def report(curves: dict[str, np.ndarray], eval_every: int) -> str:
     return "\n".join(lines)
 
 
-def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--seeds", type=int, default=5, help="seeds per method")
+def build_parser() -> argparse.ArgumentParser:
+    """The benchmark's options (the same names and meanings as ``sb3-vlog train``'s)."""
+    parser = CommandParser(prog="python benchmarks/asym_ppo.py", description=__doc__.splitlines()[0])
+    add_seeds(parser, list(range(5)), what="the seeds of every method")
     parser.add_argument("--steps", type=int, default=12_288, help="env steps per run")
     parser.add_argument("--eval-every", type=int, default=2_048, help="env steps between evaluations")
     parser.add_argument("--episodes", type=int, default=20, help="evaluation episodes")
@@ -123,12 +124,18 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--learning-rate", type=float, default=1e-3)
     parser.add_argument("--gamma", type=float, default=0.98)
     parser.add_argument("--gae-lambda", type=float, default=0.95)
+    add_threads(parser, what="the benchmark")
+    return parser
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = build_parser()
     args = parser.parse_args(argv)
     if args.steps < args.eval_every:
         parser.error("--steps must be at least --eval-every")
-    th.set_num_threads(1)
+    set_threads(args.threads)
     print(
-        f"# noisy point mass, obs_noise={args.noise}, {args.seeds} seeds, {args.steps} steps, "
+        f"# noisy point mass, obs_noise={args.noise}, {len(args.seeds)} seeds, {args.steps} steps, "
         f"gae_lambda={args.gae_lambda}; mean return ± SEM over seeds ({args.episodes} episodes each)"
     )
     print(report(run(args), args.eval_every))

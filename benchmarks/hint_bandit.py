@@ -7,11 +7,11 @@ teaches the prior to predict the hint from the context at every visit. VLOG-no-o
 network, its posterior fed the executor) and the Baseline (a deterministic latent) show what the
 oracle adds; the Oracle method, which also acts on the hint, is the ceiling.
 
-Runs ``--seeds`` seeds of every method as ``--jobs`` parallel processes (one torch thread each),
+Runs every method on each seed of ``--seeds`` as ``--jobs`` parallel processes (``--threads`` torch threads each),
 prints a table (mean ± SEM over seeds) and writes the success curves as a PNG.
 
     python benchmarks/hint_bandit.py                 # 8 seeds x 4 methods x 1,500 steps, 2 processes
-    python benchmarks/hint_bandit.py --seeds 3 --steps 1000
+    python benchmarks/hint_bandit.py --seeds 0-2 --steps 1000
 
 None of the paper's own tasks (maze, noisy MinAtar, Mahjong) shows VLOG's effect in 15 minutes on
 a 2-core CPU: on the maze VLOG needs about 320,000 env steps and the Baseline about 660,000 before
@@ -26,6 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
+from sb3_vlog.commands.parsing import CommandParser, add_jobs, add_seeds, add_threads
 from sb3_vlog.experiments.parallel import RunRequest, run_many
 from sb3_vlog.experiments.plotting import find_runs, plot_learning_curves
 from sb3_vlog.registry import get_method
@@ -59,21 +60,29 @@ def mean_sem(values: list[float]) -> tuple[float, float]:
     return float(arr.mean()), float(arr.std(ddof=1) / np.sqrt(len(arr))) if len(arr) > 1 else 0.0
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--seeds", type=int, default=8, help="seeds per method (0..K-1)")
+def build_parser() -> argparse.ArgumentParser:
+    """The benchmark's options (the same names and meanings as ``sb3-vlog train``'s)."""
+    parser = CommandParser(
+        prog="python benchmarks/hint_bandit.py", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    add_seeds(parser, list(range(8)), what="the seeds of every method")
     parser.add_argument("--steps", type=int, default=1_500, help="env steps per run")
     parser.add_argument("--algos", nargs="+", default=["vlog", "vlog-no-oracle", "baseline", "oracle"], help="methods")
     parser.add_argument("--eval-episodes", type=int, default=200, help="greedy and epsilon-greedy episodes per evaluation")
-    parser.add_argument("--out", default="runs/hint_bandit", help="where runs and the figure are written")
-    parser.add_argument("--jobs", type=int, default=2, help="parallel runs (one per core)")
-    args = parser.parse_args()
+    parser.add_argument("--out", default="runs/hint_bandit", metavar="DIR", help="directory of the runs and the figure")
+    add_jobs(parser, 2, what="parallel runs, one process each (one per core)")
+    add_threads(parser, what="each run")
+    return parser
+
+
+def main() -> None:
+    args = build_parser().parse_args()
 
     out = Path(args.out)
     started = time.perf_counter()
     requests = []
     for algo in args.algos:
-        for seed in range(args.seeds):
+        for seed in args.seeds:
             run_dir = out / algo / f"seed_{seed}"
             if run_dir.exists():
                 import shutil
@@ -92,14 +101,14 @@ def main() -> None:
                     checkpoint_freq=0,
                 )
             )
-    outcomes = run_many(requests, jobs=args.jobs, threads=1)
+    outcomes = run_many(requests, jobs=args.jobs, threads=args.threads)
     failed = [o for o in outcomes if o.result is None]
     for outcome in failed:
         print(f"{outcome.request.label}: not finished ({outcome.error})")
     results = [o.result for o in outcomes if o.result is not None]
 
     print(
-        f"\noracle-hint bandit, {args.seeds} seeds x {args.steps:,} steps; success rate of {args.eval_episodes} "
+        f"\noracle-hint bandit, {len(args.seeds)} seeds x {args.steps:,} steps; success rate of {args.eval_episodes} "
         "greedy episodes (the right action in a fresh context), mean ± SEM over seeds:"
     )
     print(f"{'method':<16}{'final':>14}{'mean over training':>22}{'epsilon-greedy final':>24}{'acts on the oracle':>21}")

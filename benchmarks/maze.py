@@ -7,7 +7,7 @@ writes the learning curves and the latent PCA (Fig. 2C, with the four wall-separ
 Fig. 2D marked) as PNG files. Every run writes as it goes, so ``--report`` summarises runs that
 are still going or were cut short (up to the step they reached), and ``--resume`` continues them.
 
-    python benchmarks/maze.py --seeds 2 --steps 4000000 --algos vlog baseline vlog-no-oracle --jobs 2
+    python benchmarks/maze.py --seeds 0 1 --steps 4000000 --algos vlog baseline vlog-no-oracle --jobs 2
     python benchmarks/maze.py --report --out runs/maze4m        # the table and figures of those runs
     python benchmarks/maze.py --resume --out runs/maze4m --jobs 2
 
@@ -16,7 +16,7 @@ VLOG runs act on a sample of the prior, also in greedy evaluation, as the paper'
 without a replay buffer (``asym-ppo``) keeps SB3's PPO settings with the maze's discount
 (:data:`ON_POLICY_SETTINGS`); it checkpoints and resumes like the others (without a replay buffer).
 
-    python benchmarks/maze.py --algos asym-ppo --seeds 2 --checkpoint-freq 100000 --out runs/maze4m
+    python benchmarks/maze.py --algos asym-ppo --seeds 0 1 --checkpoint-freq 100000 --out runs/maze4m
 """
 
 from __future__ import annotations
@@ -30,6 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
+from sb3_vlog.commands.parsing import CommandParser, add_jobs, add_seeds, add_threads
 from sb3_vlog.common.settings import parse_assignments
 from sb3_vlog.experiments.checkpoint import has_checkpoint
 from sb3_vlog.experiments.parallel import RunRequest, run_many
@@ -153,9 +154,12 @@ def report(out: Path, max_episode_steps: int, label_by: str = "algo") -> None:
         print(f"wrote {path}")
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--seeds", type=int, default=2, help="number of seeds per method (0..K-1)")
+def build_parser() -> argparse.ArgumentParser:
+    """The benchmark's options (the same names and meanings as ``sb3-vlog train``'s)."""
+    parser = CommandParser(
+        prog="python benchmarks/maze.py", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    add_seeds(parser, [0, 1], what="the seeds of every method")
     parser.add_argument("--steps", type=int, default=4_000_000, help="env steps per run (the paper: 4,000,000)")
     parser.add_argument("--algos", nargs="+", default=["vlog", "baseline", "vlog-no-oracle"], help="methods")
     parser.add_argument("--learning-starts", type=int, default=None, help="default: min(50,000, steps / 10)")
@@ -168,9 +172,9 @@ def main() -> None:
         default=None,
         help="env steps between checkpoints, for --resume (default: one per evaluation, max(steps / 200, 5000))",
     )
-    parser.add_argument("--out", default="runs/maze", help="where runs and figures are written")
-    parser.add_argument("--jobs", type=int, default=2, help="parallel runs, one process each (one per core)")
-    parser.add_argument("--threads", type=int, default=1, help="torch threads per run")
+    parser.add_argument("--out", default="runs/maze", metavar="DIR", help="directory of the runs and figures")
+    add_jobs(parser, 2, what="parallel runs, one process each (one per core)")
+    add_threads(parser, what="each run")
     parser.add_argument("--report", action="store_true", help="only print the table and write the figures of --out")
     parser.add_argument("--resume", action="store_true", help="continue the unfinished runs below --out")
     parser.add_argument(
@@ -179,8 +183,11 @@ def main() -> None:
         default="algo",
         help="--report groups runs by method, or by their parent directory below --out (variants of one method)",
     )
-    args = parser.parse_args()
+    return parser
 
+
+def main() -> None:
+    args = build_parser().parse_args()
     out = Path(args.out)
     started = time.perf_counter()
     if args.report:
@@ -208,7 +215,7 @@ def main() -> None:
             if get_method(algo).vlog:
                 policy_kwargs = {"deterministic_latent": "sample", **hyperparams.get("policy_kwargs", {})}
                 hyperparams["policy_kwargs"] = policy_kwargs
-            for seed in range(args.seeds):
+            for seed in args.seeds:
                 requests.append(
                     RunRequest(
                         MAZE_ID,

@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 import torch as th
 
+from sb3_vlog.commands.parsing import CommandParser
 from sb3_vlog.common.latent import gaussian_kl
 from sb3_vlog.envs.maze import GOAL, MAZE_CELLS, goal_distances, transition_table
 from sb3_vlog.registry import get_method
@@ -97,11 +98,21 @@ def check(run_dir: Path, draws: int, seed: int) -> dict[str, float]:
     return figures
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+def build_parser() -> argparse.ArgumentParser:
+    """The benchmark's options."""
+    parser = CommandParser(
+        prog="python benchmarks/maze_policy_check.py",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     parser.add_argument("runs", nargs="+", help="maze run directories (model.zip, else checkpoint/model.zip)")
     parser.add_argument("--draws", type=int, default=20, help="noisy readings per cell")
     parser.add_argument("--seed", type=int, default=0)
+    return parser
+
+
+def main() -> None:
+    parser = build_parser()
     args = parser.parse_args()
     th.set_num_threads(1)
     for run in args.runs:

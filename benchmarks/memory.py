@@ -32,6 +32,7 @@ from stable_baselines3.common.buffers import DictReplayBuffer
 from stable_baselines3.common.vec_env import DummyVecEnv
 from tqdm import tqdm
 
+from sb3_vlog.commands.parsing import CommandParser
 from sb3_vlog.common.buffers import NEXT_ACTION_MASK_KEY, CompactDictReplayBuffer, MaskedDictReplayBuffer
 
 Transition = tuple[dict[str, np.ndarray], dict[str, np.ndarray], np.ndarray, np.ndarray, np.ndarray, list[dict[str, Any]]]
@@ -192,14 +193,22 @@ def run_domain(
     return ratio
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+def build_parser() -> argparse.ArgumentParser:
+    """The benchmark's options."""
+    parser = CommandParser(
+        prog="python benchmarks/memory.py", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument("--buffer-size", type=int, default=20_000, help="transitions per buffer (filled completely)")
     parser.add_argument("--source", choices=("env", "synthetic"), default="env", help="real envs or random observations")
     parser.add_argument("--episode-length", type=float, default=22.0, help="mean episode length of --source synthetic")
     parser.add_argument("--batch-size", type=int, default=128)
     parser.add_argument("--sample-repeats", type=int, default=500)
     parser.add_argument("--seed", type=int, default=0)
+    return parser
+
+
+def main() -> None:
+    parser = build_parser()
     args = parser.parse_args()
     if args.buffer_size < args.batch_size:
         parser.error(f"--buffer-size {args.buffer_size} is smaller than --batch-size {args.batch_size}.")

@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 import torch as th
 
+from sb3_vlog.commands.parsing import CommandParser, add_seeds, add_threads
 from sb3_vlog.mahjong.dataset import MahjongDataset
 from sb3_vlog.offline.accuracy import evaluate_accuracy
 from sb3_vlog.offline.models import make_offline_model
@@ -49,20 +50,29 @@ def train_one(args: argparse.Namespace, scale: float, seed: int) -> dict[str, fl
     return {"q_loss": statistics.mean(q_loss), "cql_term": statistics.mean(cql), "accuracy": accuracy}
 
 
-def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
-    parser = argparse.ArgumentParser(
-        description=__doc__.splitlines()[0], formatter_class=argparse.ArgumentDefaultsHelpFormatter
+def build_parser() -> argparse.ArgumentParser:
+    """The benchmark's options (the same names and meanings as the ``sb3-vlog`` commands')."""
+    parser = CommandParser(
+        prog="python benchmarks/offline_reward_scale.py",
+        description=__doc__.splitlines()[0],
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
     parser.add_argument("--dataset", type=Path, required=True, help="a Mahjong dataset directory")
     parser.add_argument("--scales", type=float, nargs="+", default=[1e-3, 1.0], help="reward scales to compare")
-    parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1], help="seeds per scale")
+    add_seeds(parser, [0, 1], what="the seeds of every scale")
     parser.add_argument("--algo", default="vlog", help="the offline method")
     parser.add_argument("--steps", type=int, default=300, help="gradient steps per model")
     parser.add_argument("--window", type=int, default=50, help="last steps averaged for the loss terms")
     parser.add_argument("--hidden-size", type=int, default=256, help="hidden size (the paper: 1024)")
     parser.add_argument("--batch-size", type=int, default=256, help="batch size (the paper: 1024)")
     parser.add_argument("--learning-rate", type=float, default=5e-4, help="Adam's learning rate (the paper: 1e-4)")
-    parser.add_argument("--threads", type=int, default=1, help="torch.set_num_threads")
+    add_threads(parser, what="the benchmark")
+    return parser
+
+
+def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
+    """The options of ``argv``, checked."""
+    parser = build_parser()
     args = parser.parse_args(argv)
     if args.steps < 1 or not 1 <= args.window <= args.steps:
         parser.error(f"--steps must be >= 1 and --window in [1, --steps], got {args.steps} and {args.window}")

@@ -21,7 +21,7 @@ from the first ``--n-logs`` Tenhou logs of ``--logs DIR``.
 
 Usage::
 
-    python benchmarks/offline_speed.py --logs ../shared/data/tenhou --n-logs 12          # speed only
+    python benchmarks/offline_speed.py --logs data/tenhou-logs --n-logs 12               # speed only
     python benchmarks/offline_speed.py --dataset runs/ds --steps 40 --rounds 4
     python benchmarks/offline_speed.py --dataset runs/ds --accuracy-steps 100 --seeds 0 1
     python benchmarks/offline_speed.py --dataset runs/ds --device cuda
@@ -40,6 +40,7 @@ from typing import NamedTuple
 import numpy as np
 import torch as th
 
+from sb3_vlog.commands.parsing import CommandParser, add_seeds, add_threads
 from sb3_vlog.common.precision import PRECISIONS, bf16_support
 from sb3_vlog.mahjong.builder import build_dataset
 from sb3_vlog.mahjong.dataset import MahjongDataset
@@ -145,8 +146,9 @@ def accuracy_comparison(args: argparse.Namespace, dataset: MahjongDataset) -> di
     return accuracies
 
 
-def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+def build_parser() -> argparse.ArgumentParser:
+    """The benchmark's options (the same names and meanings as the ``sb3-vlog`` commands')."""
+    parser = CommandParser(prog="python benchmarks/offline_speed.py", description=__doc__.splitlines()[0])
     source = parser.add_mutually_exclusive_group(required=True)
     source.add_argument("--dataset", type=Path, help="a Mahjong dataset directory")
     source.add_argument("--logs", type=Path, help="Tenhou logs: a temporary dataset is built from the first --n-logs")
@@ -159,10 +161,16 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     parser.add_argument("--hidden-size", type=int, default=None, help="override the paper's hidden size 1024")
     parser.add_argument("--batch-size", type=int, default=None, help="override the paper's batch size 1024")
     parser.add_argument("--accuracy-steps", type=int, default=0, help="first compare held-out accuracy after this many steps")
-    parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1], help="seeds of the accuracy comparison")
+    add_seeds(parser, [0, 1], what="the seeds of the accuracy comparison")
     parser.add_argument("--device", default="cpu", help="torch device: cpu or cuda")
-    parser.add_argument("--threads", type=int, default=1, help="torch.set_num_threads")
+    add_threads(parser, what="the benchmark")
     parser.add_argument("--seed", type=int, default=0, help="seed of the timed models and of the sampling")
+    return parser
+
+
+def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
+    """The options of ``argv``, checked."""
+    parser = build_parser()
     args = parser.parse_args(argv)
     if args.steps < 1 or not 1 <= args.rounds <= args.steps:
         parser.error(f"--steps must be >= 1 and --rounds in [1, --steps], got {args.steps} and {args.rounds}")

@@ -33,6 +33,7 @@ import torch as th
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.save_util import load_from_zip_file
 
+from sb3_vlog.commands.parsing import CommandParser
 from sb3_vlog.common.subnormals import flush_subnormals
 from sb3_vlog.experiments.checkpoint import checkpoint_state_path, has_checkpoint
 from sb3_vlog.experiments.runner import resume_experiment
@@ -105,12 +106,20 @@ def resumed_speed(run_dir: Path, flush: bool, steps: int) -> tuple[float, float]
     return steps / timer.wall, steps / timer.cpu
 
 
-def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+def build_parser() -> argparse.ArgumentParser:
+    """The benchmark's options."""
+    parser = CommandParser(
+        prog="python benchmarks/subnormals.py", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument("run_dir", type=Path, help="a run directory with a checkpoint/")
     parser.add_argument("--steps", type=int, default=4000, help="env steps of each resumed training round")
     parser.add_argument("--optimizer-steps", type=int, default=200, help="Adam steps timed in each round")
     parser.add_argument("--rounds", type=int, default=2, help="interleaved rounds of each mode")
+    return parser
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = build_parser()
     args = parser.parse_args(argv)
     if not has_checkpoint(args.run_dir):
         parser.error(f"{args.run_dir} has no checkpoint ({checkpoint_state_path(args.run_dir)} is missing)")

@@ -49,6 +49,7 @@ from tqdm import tqdm
 
 import sb3_vlog.envs  # noqa: F401  (registers the env ids)
 from sb3_vlog import VLOGDQN, BaselineDQN, MinAtarCNN
+from sb3_vlog.commands.parsing import CommandParser, add_threads
 from sb3_vlog.common.precision import PRECISIONS
 from sb3_vlog.registry import env_defaults
 
@@ -235,8 +236,9 @@ class TimedRun:
         return self.timer.throughput()
 
 
-def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+def build_parser() -> argparse.ArgumentParser:
+    """The benchmark's options (the same names and meanings as the ``sb3-vlog`` commands')."""
+    parser = CommandParser(prog="python benchmarks/throughput.py", description=__doc__.splitlines()[0])
     parser.add_argument(
         "--env",
         choices=sorted(ENV_IDS),
@@ -247,7 +249,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     parser.add_argument("--warmup", type=int, default=2_000, help="random-action env steps first (learning_starts)")
     parser.add_argument("--buffer-size", type=int, default=100_000, help="replay-buffer size of every algorithm")
     parser.add_argument("--device", default="cpu", help="torch device: cpu or cuda")
-    parser.add_argument("--threads", type=int, default=1, help="torch.set_num_threads")
+    add_threads(parser, what="the benchmark")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument(
         "--precision",
@@ -270,6 +272,12 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         help="which to run, in this order (dqn-plain: SB3's DQN on the CNN's plain nn.Sequential; "
         "vlog-fp32: VLOGDQN in fp32 whatever --precision)",
     )
+    return parser
+
+
+def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
+    """The options of ``argv``, checked."""
+    parser = build_parser()
     args = parser.parse_args(argv)
     if args.steps < 1 or args.warmup < 1:
         parser.error(f"--steps and --warmup must be >= 1, got {args.steps} and {args.warmup}")

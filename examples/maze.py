@@ -45,9 +45,14 @@ def main(steps: int, out: str) -> None:
     print(f"wrote {Path(out) / 'latent_pca.png'}")
 
 
-if __name__ == "__main__":
-    parser = argparse.ArgumentParser()
+def build_parser() -> argparse.ArgumentParser:
+    """The example's options."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=3_000)
-    parser.add_argument("--out", default="maze_example")
-    args = parser.parse_args()
+    parser.add_argument("--out", default="maze_example", metavar="DIR", help="directory of the model and the figure")
+    return parser
+
+
+if __name__ == "__main__":
+    args = build_parser().parse_args()
     main(args.steps, args.out)

@@ -32,7 +32,12 @@ def main(steps: int) -> float:
     return success
 
 
-if __name__ == "__main__":
-    parser = argparse.ArgumentParser()
+def build_parser() -> argparse.ArgumentParser:
+    """The example's options."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=1_200)
-    main(parser.parse_args().steps)
+    return parser
+
+
+if __name__ == "__main__":
+    main(build_parser().parse_args().steps)

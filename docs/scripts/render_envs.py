@@ -121,11 +121,16 @@ def render_mahjong(out: Path, seed: int) -> Path:
     return path
 
 
-def main(argv: list[str] | None = None) -> None:
+def build_parser() -> argparse.ArgumentParser:
+    """The script's options: ``--out`` the directory of the PNG files."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--out", type=Path, default=Path(__file__).resolve().parents[1] / "_static" / "envs")
+    parser.add_argument("--out", type=Path, default=Path(__file__).resolve().parents[1] / "_static" / "envs", metavar="DIR")
     parser.add_argument("--seed", type=int, default=0)
-    args = parser.parse_args(argv)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> None:
+    args = build_parser().parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
     for render in (render_maze, render_minatar, render_mahjong):
         print("wrote", render(args.out, args.seed))

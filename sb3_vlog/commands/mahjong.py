@@ -25,12 +25,14 @@ from sb3_vlog.commands.errors import run_command
 from sb3_vlog.commands.parsing import (
     add_command,
     add_device,
+    add_jobs,
     add_progress,
     add_seed,
     add_threads,
     add_verbose,
     method_name,
     set_command,
+    set_threads,
 )
 
 EXIT_NOTES = "Exit status: 0 on success; 2 when it fails (one line on stderr names the problem)."
@@ -71,14 +73,14 @@ def _add_build_dataset(sub: Any) -> None:
         "listing every skipped entry and why. The dataset is built beside OUT and moved in only when complete: a "
         "failed or killed build leaves an existing dataset as it was.",
         examples=[
-            "sb3-vlog mahjong build-dataset logs/ data/tenhou --workers 2",
+            "sb3-vlog mahjong build-dataset logs/ data/tenhou --jobs 2",
             "sb3-vlog mahjong build-dataset logs/2019 data/tenhou --validation-fraction 0.05 --overwrite",
         ],
         notes=EXIT_NOTES,
     )
     p.add_argument("log_dir", metavar="LOG_DIR", help="directory of Tenhou logs (searched recursively), or one log file")
     p.add_argument("out", metavar="OUT", help="dataset directory to create")
-    p.add_argument("--workers", type=int, default=None, metavar="N", help="replaying processes (default: all cores)")
+    add_jobs(p, None, what="replaying processes")
     p.add_argument(
         "--validation-fraction", type=float, default=0.1, metavar="F", help="share of games in the validation split"
     )
@@ -102,7 +104,7 @@ def _run_build_dataset(args: argparse.Namespace) -> int:
     metadata = build_dataset(
         args.log_dir,
         args.out,
-        workers=args.workers,
+        workers=args.jobs,
         validation_fraction=args.validation_fraction,
         overwrite=args.overwrite,
         max_log_bytes=max(1, int(args.max_log_mb * (1 << 20))),
@@ -131,7 +133,7 @@ def _add_arena(sub: Any) -> None:
     p.add_argument("players", nargs="+", metavar="PLAYER", help="2 or 4 players: 'random' or a saved model")
     p.add_argument("--matches", type=int, required=True, metavar="N", help="number of matches (8 hands each)")
     p.add_argument("--hands", type=int, default=8, metavar="N", help="hands per match (8 in the paper)")
-    p.add_argument("--workers", type=int, default=None, metavar="N", help="processes (default: all cores)")
+    add_jobs(p, None, what="processes playing matches")
     add_seed(p, 0, help="seed of the deals and the players")
     p.add_argument(
         "--loader",
@@ -163,7 +165,7 @@ def _run_arena(args: argparse.Namespace) -> int:
         args.players,
         n_matches=args.matches,
         hands_per_match=args.hands,
-        workers=args.workers,
+        workers=args.jobs,
         seed=args.seed,
         loader=loader,
     )
@@ -244,7 +246,7 @@ def _add_train(sub: Any) -> None:
     p.add_argument(
         "--checkpoint-freq", type=int, default=0, metavar="STEPS", help="gradient steps between checkpoints; 0: none"
     )
-    add_threads(p, None, what="the training")
+    add_threads(p, what="the training")
     add_progress(p, True)
     add_verbose(p)
     set_command(p, _run_train)
@@ -254,12 +256,7 @@ def _run_train(args: argparse.Namespace) -> int:
     from sb3_vlog.common.settings import parse_assignments
     from sb3_vlog.offline import AccuracyReport, format_accuracy, run_offline
 
-    if args.threads is not None:
-        if args.threads < 1:
-            raise ValueError(f"--threads must be >= 1, got {args.threads}.")
-        import torch
-
-        torch.set_num_threads(args.threads)
+    set_threads(args.threads)
     result = run_offline(
         args.dataset,
         args.algo,

@@ -3,10 +3,12 @@
 - :class:`HelpFormatter` shows each option's default and keeps the example lines of an epilog as written.
 - :class:`CommandParser` reports a bad argument as one line, ``PROG: error: MESSAGE``, exit status 2.
 - :func:`add_command` adds a sub-command with its description, examples and exit statuses.
-- :func:`add_threads`, :func:`add_progress`, :func:`add_device`, :func:`add_seed`, :func:`add_verbose`,
-  :func:`add_eval_episodes` and :func:`add_env` give the same option the same name, meaning and help
-  line in every command; :func:`deprecated_alias` keeps an old spelling working, hidden from ``--help``,
-  with a warning on stderr.
+- :func:`add_threads`, :func:`add_progress`, :func:`add_device`, :func:`add_seed`, :func:`add_seeds`,
+  :func:`add_jobs`, :func:`add_verbose`, :func:`add_eval_episodes` and :func:`add_env` give the same
+  option the same name, meaning and help line in every command and script: ``--seeds`` is always a
+  list (``0 1 2`` or ``0-7``), ``--jobs`` always parallel processes, ``--threads`` always torch's CPU
+  threads with default 1, and ``--out`` always a directory; :func:`removed_option` makes an old
+  spelling a one-line error naming today's.
 - :func:`method_name` checks ``--algo`` against the method registry.
 """
 
@@ -14,7 +16,6 @@ from __future__ import annotations
 
 import argparse
 import re
-import sys
 import textwrap
 from collections.abc import Callable, Iterable, Sequence
 from typing import Any, NoReturn
@@ -122,25 +123,52 @@ def set_command(parser: argparse.ArgumentParser, func: Callable[[argparse.Namesp
     parser.set_defaults(func=func, command_prog=parser.prog)
 
 
+def positive_int(value: str) -> int:
+    """An argparse ``type``: an integer >= 1 (``--jobs``, ``--threads``)."""
+    try:
+        number = int(value)
+    except ValueError:
+        number = 0
+    if number < 1:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {value!r}")
+    return number
+
+
 # ---- one name, one meaning: the options several commands share ------------------------------------
 
 
-def add_threads(parser: argparse.ArgumentParser, default: int | None, what: str = "each run") -> argparse.Action:
-    """``--threads N``: torch CPU threads (old spelling ``--torch-threads``, see :func:`deprecated_alias`)."""
-    text = f"torch CPU threads of {what}"
-    if default is None:
-        text += " (default: torch's choice, usually one per core)"
-    return parser.add_argument("--threads", type=int, default=default, metavar="N", help=text)
+DEFAULT_THREADS = 1
+"""``--threads``' default in every command and script: one torch thread per process (start processes, not threads)."""
+
+
+def add_threads(parser: argparse.ArgumentParser, what: str = "each run") -> argparse.Action:
+    """``--threads N``: torch CPU threads, default :data:`DEFAULT_THREADS` (old spelling ``--torch-threads`` fails)."""
+    action = parser.add_argument(
+        "--threads", type=positive_int, default=DEFAULT_THREADS, metavar="N", help=f"torch CPU threads of {what}"
+    )
+    removed_option(parser, "--torch-threads", "use --threads N")
+    return action
+
+
+def set_threads(threads: int) -> None:
+    """Check ``--threads`` (>= 1) and give torch that many CPU threads."""
+    if threads < 1:
+        raise ValueError(f"--threads must be >= 1, got {threads}.")
+    import torch
+
+    torch.set_num_threads(threads)
 
 
 def add_progress(parser: argparse.ArgumentParser, default: bool, what: str = "training") -> argparse.Action:
-    """``--progress`` / ``--no-progress``: show the progress bar or not."""
-    return parser.add_argument(
+    """``--progress`` / ``--no-progress``: show the progress bar or not (old spelling ``--progress-bar`` fails)."""
+    action = parser.add_argument(
         "--progress",
         action=argparse.BooleanOptionalAction,
         default=default,
         help=f"show the progress bar of {what}",
     )
+    removed_option(parser, "--progress-bar", "use --progress (or --no-progress)")
+    return action
 
 
 def add_device(parser: argparse.ArgumentParser, what: str = "torch device") -> argparse.Action:
@@ -161,8 +189,10 @@ def add_verbose(parser: argparse.ArgumentParser) -> argparse.Action:
 
 
 def add_eval_episodes(parser: argparse.ArgumentParser, help: str, dest: str = "eval_episodes") -> argparse.Action:
-    """``--eval-episodes N``: episodes per evaluation (old spelling ``--n-eval-episodes``)."""
-    return parser.add_argument("--eval-episodes", type=int, default=10, dest=dest, metavar="N", help=help)
+    """``--eval-episodes N``: episodes per evaluation (old spelling ``--n-eval-episodes`` fails)."""
+    action = parser.add_argument("--eval-episodes", type=int, default=10, dest=dest, metavar="N", help=help)
+    removed_option(parser, "--n-eval-episodes", "use --eval-episodes N")
+    return action
 
 
 def add_env(parser: argparse.ArgumentParser, help: str, dest: str = "env") -> argparse.Action:
@@ -193,13 +223,13 @@ def method_name(names: Callable[[], Iterable[str]] | None = None, what: str = "m
     return check
 
 
-class DeprecatedAlias(argparse.Action):
-    """An old spelling of an option: hidden from ``--help``, it sets what the new one sets, after a warning."""
+class RemovedOption(argparse.Action):
+    """An old spelling of an option: hidden from ``--help``; giving it is a one-line error naming today's spelling."""
 
-    def __init__(self, option_strings: Sequence[str], dest: str, *, replacement: str, **kwargs: Any) -> None:
-        kwargs.setdefault("default", argparse.SUPPRESS)
-        super().__init__(option_strings, dest, help=argparse.SUPPRESS, **kwargs)
-        self.replacement = replacement
+    def __init__(self, option_strings: Sequence[str], dest: str, *, hint: str, **kwargs: Any) -> None:
+        kwargs.update(nargs="*", default=argparse.SUPPRESS, help=argparse.SUPPRESS)
+        super().__init__(option_strings, dest, **kwargs)
+        self.hint = hint
 
     def __call__(
         self,
@@ -208,36 +238,68 @@ class DeprecatedAlias(argparse.Action):
         values: Any,
         option_string: str | None = None,
     ) -> None:
-        warn_deprecated(parser.prog, option_string or self.option_strings[0], self.replacement)
-        setattr(namespace, self.dest, self.const if self.nargs == 0 else values)
+        parser.error(f"{option_string or self.option_strings[0]} is no longer an option: {self.hint}")
 
 
-def warn_deprecated(prog: str, old: str, replacement: str) -> None:
-    """One line on stderr: ``old`` is deprecated, use ``replacement``."""
-    from sb3_vlog.common.deprecation import REMOVED_IN
-
-    print(
-        f"{prog}: warning: {old} is deprecated and will be removed in sb3_vlog {REMOVED_IN}; use {replacement}",
-        file=sys.stderr,
-    )
-
-
-def deprecated_alias(
-    parser: argparse.ArgumentParser, old: str, new: argparse.Action, *, const: Any = None, replacement: str | None = None
-) -> argparse.Action:
+def removed_option(parser: argparse.ArgumentParser, old: str, hint: str) -> argparse.Action:
     """
-    Keep ``old`` working as a hidden, warning spelling of the option ``new``.
+    Make ``old`` a hidden option that fails with ``PROG: error: OLD is no longer an option: HINT``.
 
     :param parser: the command's parser
     :param old: the old option string, e.g. ``"--torch-threads"``
-    :param new: the action of the new option (what ``add_argument`` returned)
-    :param const: for a flag (``new`` takes no value), the value that ``old`` sets
-    :param replacement: how to write it now (default: ``new``'s first option string)
+    :param hint: how to write it now, e.g. ``"use --threads N"``
     """
-    use = replacement or new.option_strings[0]
-    if new.nargs == 0 or const is not None:
-        return parser.add_argument(old, action=DeprecatedAlias, dest=new.dest, nargs=0, const=const, replacement=use)
-    value: dict[str, Any] = {"nargs": new.nargs, "metavar": new.metavar}
-    if new.type is not None:
-        value["type"] = new.type
-    return parser.add_argument(old, action=DeprecatedAlias, dest=new.dest, replacement=use, **value)
+    return parser.add_argument(old, action=RemovedOption, dest=f"removed_{old.lstrip('-').replace('-', '_')}", hint=hint)
+
+
+def seed_list(value: str) -> list[int]:
+    """
+    An argparse ``type`` for one word of ``--seeds``: a seed (``3``) or an inclusive range (``0-7``).
+
+    :raises argparse.ArgumentTypeError: for anything else, naming the two forms
+    """
+    match = re.fullmatch(r"(\d+)(?:-(\d+))?", value.strip())
+    if match is None:
+        raise argparse.ArgumentTypeError(f"{value!r} is not a seed or a range of seeds (e.g. 3, or 0-7)")
+    first, last = int(match.group(1)), int(match.group(2) or match.group(1))
+    if last < first:
+        raise argparse.ArgumentTypeError(f"the seed range {value!r} is empty: write it low to high, e.g. {last}-{first}")
+    return list(range(first, last + 1))
+
+
+class SeedsAction(argparse.Action):
+    """Joins the words of ``--seeds`` (seeds and ranges) into one list of distinct seeds, in the order given."""
+
+    def __call__(
+        self,
+        parser: argparse.ArgumentParser,
+        namespace: argparse.Namespace,
+        values: Any,
+        option_string: str | None = None,
+    ) -> None:
+        seeds = [seed for word in values for seed in word]
+        repeated = sorted({seed for seed in seeds if seeds.count(seed) > 1})
+        if repeated:
+            parser.error(f"{option_string} names seed(s) {', '.join(map(str, repeated))} more than once")
+        setattr(namespace, self.dest, seeds)
+
+
+def add_seeds(parser: argparse.ArgumentParser, default: list[int] | None, what: str = "seeds") -> argparse.Action:
+    """``--seeds SEED [SEED ...]``: a list of seeds, each a seed or an inclusive range (``--seeds 0-7``, ``--seeds 0 1``)."""
+    return parser.add_argument(
+        "--seeds",
+        nargs="+",
+        type=seed_list,
+        action=SeedsAction,
+        default=default,
+        metavar="SEED",
+        help=f"{what}: seeds or inclusive ranges, e.g. 0 1 2 or 0-7",
+    )
+
+
+def add_jobs(parser: argparse.ArgumentParser, default: int | None, what: str = "parallel processes") -> argparse.Action:
+    """``--jobs N``: parallel processes (old spelling ``--workers``, see :func:`removed_option`)."""
+    text = what if default is not None else f"{what} (default: one per core)"
+    action = parser.add_argument("--jobs", type=positive_int, default=default, metavar="N", help=text)
+    removed_option(parser, "--workers", "use --jobs N (parallel processes)")
+    return action

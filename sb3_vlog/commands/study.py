@@ -3,10 +3,10 @@
 Examples::
 
     # the paper's Fig. 6 on your task: 7 fixed betas + the adaptive rule (KL target 50), 3 seeds each
-    sb3-vlog study beta --env sb3_vlog/Maze-v0 --steps 200000 --seeds 3 --study-name maze-beta
+    sb3-vlog study beta --env sb3_vlog/Maze-v0 --steps 200000 --seeds 0-2 --study-name maze-beta
     # more workers (other shells or machines) on the same study: only the storage and the name
     sb3-vlog study beta --storage postgresql://user:pass@db-host:5432/studies --study-name maze-beta
-    sb3-vlog study plot --study-name maze-beta --out maze_beta.png
+    sb3-vlog study plot --study-name maze-beta --figure maze_beta.png
     sb3-vlog study search --env sb3_vlog/Maze-v0 --algo vlog --steps 100000 --n-trials 50 --study-name maze-tpe
 
 ``--n-trials`` is the size of the whole study, all workers together (a search only: a beta study's
@@ -38,10 +38,12 @@ from sb3_vlog.commands.parsing import (
     add_env,
     add_eval_episodes,
     add_progress,
+    add_seeds,
     add_threads,
-    deprecated_alias,
     method_name,
+    removed_option,
     set_command,
+    set_threads,
 )
 from sb3_vlog.registry import get_method, method_names
 from sb3_vlog.tune.storage import (
@@ -52,6 +54,7 @@ from sb3_vlog.tune.storage import (
     make_storage,
     normalize_storage_url,
     redact,
+    sqlite_path,
 )
 from sb3_vlog.tune.study import (
     DEFAULT_BETAS,
@@ -111,10 +114,8 @@ def _add_worker_args(parser: argparse.ArgumentParser) -> None:
         help="seconds without heartbeat before a RUNNING trial is failed and queued again",
     )
     add_device(parser, what="torch device of this worker")
-    progress = add_progress(parser, False, what="each training run")
-    deprecated_alias(parser, "--progress-bar", progress, const=True, replacement="--progress")
-    threads = add_threads(parser, 1, what="this worker (1: start one worker per core rather than threads that contend)")
-    deprecated_alias(parser, "--torch-threads", threads)
+    add_progress(parser, False, what="each training run")
+    add_threads(parser, what="this worker (1: start one worker per core rather than threads that contend)")
     parser.add_argument(
         "--trust-module",
         action="append",
@@ -125,17 +126,11 @@ def _add_worker_args(parser: argparse.ArgumentParser) -> None:
     )
 
 
-def _add_run_args(parser: argparse.ArgumentParser, default_seeds: int | None) -> None:
+def _add_run_args(parser: argparse.ArgumentParser, default_seeds: list[int]) -> None:
     add_env(parser, help="Gymnasium env id, e.g. sb3_vlog/Maze-v0 (needed to create the study)", dest="env_id")
     parser.add_argument("--steps", type=int, help="env steps per seed (needed to create the study)")
-    parser.add_argument(
-        "--seeds",
-        type=int,
-        default=default_seeds,
-        metavar="S",
-        help="seeds per trial: S seeds counted from --first-seed",
-    )
-    parser.add_argument("--first-seed", type=int, default=0, metavar="SEED", help="the first seed")
+    add_seeds(parser, default_seeds, what="the seeds each trial trains")
+    removed_option(parser, "--first-seed", "--seeds lists the seeds themselves, e.g. --seeds 3-5")
     parser.add_argument(
         "--hp",
         nargs="*",
@@ -160,8 +155,7 @@ def _add_run_args(parser: argparse.ArgumentParser, default_seeds: int | None) ->
         metavar="STEPS",
         help="env steps between evaluations (default: the runner's, max(steps/200, 5000))",
     )
-    eval_episodes = add_eval_episodes(parser, help="greedy episodes per evaluation", dest="n_eval_episodes")
-    deprecated_alias(parser, "--n-eval-episodes", eval_episodes)
+    add_eval_episodes(parser, help="greedy episodes per evaluation", dest="n_eval_episodes")
 
 
 def _add_max_trials(parser: argparse.ArgumentParser) -> argparse.Action:
@@ -185,8 +179,8 @@ def register(subparsers: Any) -> None:
         "worker or many at once on the same --storage and --study-name; plot and show read a study back. "
         "Needs the tune extra. Run sb3-vlog study SUBCOMMAND --help for each.",
         examples=[
-            "sb3-vlog study beta --env sb3_vlog/Maze-v0 --steps 200000 --seeds 3 --study-name maze-beta",
-            "sb3-vlog study plot --study-name maze-beta --out maze_beta.png",
+            "sb3-vlog study beta --env sb3_vlog/Maze-v0 --steps 200000 --seeds 0-2 --study-name maze-beta",
+            "sb3-vlog study plot --study-name maze-beta --figure maze_beta.png",
             "sb3-vlog study search --env sb3_vlog/Maze-v0 --algo vlog --steps 100000 --n-trials 50 --study-name maze-tpe",
             "sb3-vlog study show --study-name maze-tpe --top 5",
         ],
@@ -200,18 +194,18 @@ def register(subparsers: Any) -> None:
         "beta",
         help="fixed-beta grid + adaptive-beta runs (the paper's Fig. 6); start it on many workers at once",
         description="Create or join a beta study and run its queued trials: one trial per grid point (each fixed "
-        "beta of --betas, each KL target of --target-kls), each over --seeds seeds. The grid fixes the study's size; "
+        "beta of --betas, each KL target of --target-kls), each over the seeds of --seeds. The grid fixes the study's size; "
         "every worker takes queued trials until none is left (or --max-trials). To join a study, --storage and "
         "--study-name suffice: its settings come from the storage.",
         examples=[
-            "sb3-vlog study beta --env sb3_vlog/Maze-v0 --steps 200000 --seeds 3 --study-name maze-beta",
+            "sb3-vlog study beta --env sb3_vlog/Maze-v0 --steps 200000 --seeds 0-2 --study-name maze-beta",
             "# another worker (another shell or machine) on the same study",
             "sb3-vlog study beta --storage postgresql://user:pass@db-host:5432/studies --study-name maze-beta",
             "sb3-vlog study beta --study-name maze-beta --retry-failed --max-trials 2",
         ],
         notes=EXIT_NOTES,
     )
-    _add_run_args(beta, default_seeds=3)
+    _add_run_args(beta, default_seeds=[0, 1, 2])
     beta.add_argument(
         "--algo",
         default="vlog",
@@ -236,14 +230,15 @@ def register(subparsers: Any) -> None:
     )
     _add_storage_args(beta)
     _add_worker_args(beta)
-    max_trials = _add_max_trials(beta)
-    # before 0.2 `study beta --n-trials` capped this worker, while `study search --n-trials` sizes the whole study
-    deprecated_alias(beta, "--n-trials", max_trials)
+    _add_max_trials(beta)
+    # `study search --n-trials` sizes the whole study; a beta study's grid fixes its size
+    removed_option(beta, "--n-trials", "a beta study's grid fixes its size; --max-trials N caps this worker's trials")
     beta.add_argument(
         "--no-wait", action="store_true", help="stop when nothing is queued, even while other workers run trials"
     )
     beta.add_argument("--retry-failed", action="store_true", help="queue again the grid points whose trials all failed")
-    beta.add_argument("--plot", metavar="PNG", default=None, help="draw the study to this PNG at the end")
+    beta.add_argument("--figure", metavar="PNG", default=None, help="draw the study to this PNG file at the end")
+    removed_option(beta, "--plot", "use --figure PNG")
     set_command(beta, _friendly(_beta))
 
     search = add_command(
@@ -252,7 +247,7 @@ def register(subparsers: Any) -> None:
         help="hyperparameter search (TPE + median pruner) for any method",
         description="Create or join a search study and run trials until the study holds --n-trials finished "
         "trials, all workers together (or this worker has run --max-trials). Each trial samples the method's "
-        "hyperparameters (--hp fixes some), trains over --seeds seeds and reports its evaluations to the pruner.",
+        "hyperparameters (--hp fixes some), trains over the seeds of --seeds and reports its evaluations to the pruner.",
         examples=[
             "sb3-vlog study search --env sb3_vlog/Maze-v0 --algo vlog --steps 100000 --n-trials 50 --study-name maze-tpe",
             "# another worker on the same study, at most 10 trials",
@@ -262,7 +257,7 @@ def register(subparsers: Any) -> None:
         ],
         notes=EXIT_NOTES,
     )
-    _add_run_args(search, default_seeds=1)
+    _add_run_args(search, default_seeds=[0])
     search.add_argument(
         "--algo",
         default="vlog",
@@ -311,13 +306,14 @@ def register(subparsers: Any) -> None:
         "Reads the storage only: it never creates one.",
         examples=[
             "sb3-vlog study plot --study-name maze-beta",
-            "sb3-vlog study plot --storage journal:///studies.log --study-name maze-beta --out fig6.png --title Maze",
+            "sb3-vlog study plot --storage journal:///studies.log --study-name maze-beta --figure fig6.png --title Maze",
         ],
         notes="Exit status: 0 when the PNG is written; 2 when the storage or the study does not exist or cannot be "
         "read (one line on stderr names the problem).",
     )
     _add_storage_args(plot)
-    plot.add_argument("--out", default=None, metavar="PNG", help="the PNG (default: STUDY_NAME.png)")
+    plot.add_argument("--figure", default=None, metavar="PNG", help="the PNG file to write (default: STUDY_NAME.png)")
+    removed_option(plot, "--out", "the figure's file is --figure PNG (--out is a directory in every command)")
     plot.add_argument("--title", default=None, help="the figure title (default: the study's env and method)")
     set_command(plot, _friendly(_plot))
 
@@ -384,8 +380,8 @@ def _existing_storage(args: argparse.Namespace) -> Any:
     """The storage of a command that only reads (``show``, ``plot``): a missing file is an error, never created."""
     url = normalize_storage_url(args.storage)
     path = journal_path(url)
-    if path is None and url.startswith("sqlite"):
-        path = url.split(":///", 1)[-1].split("?", 1)[0]
+    if path is None:
+        path = sqlite_path(url)
     if path is not None and (path in ("", ":memory:") or not os.path.isfile(path)):
         raise ValueError(
             f"no study storage at {path or url!r} (--storage {args.storage}); this command only reads a storage and "
@@ -424,12 +420,6 @@ def _quiet_optuna() -> None:
     warnings.filterwarnings("ignore", category=FutureWarning, module="optuna")
 
 
-def _seeds(args: argparse.Namespace) -> list[int]:
-    if args.seeds is None or args.seeds < 1:
-        raise ValueError(f"--seeds must be >= 1, got {args.seeds}.")
-    return list(range(args.first_seed, args.first_seed + args.seeds))
-
-
 def _creating(args: argparse.Namespace) -> bool:
     if args.env_id is None and args.steps is None:
         return False
@@ -462,21 +452,13 @@ def _print_report(report: WorkerReport) -> None:
         print(f"queued again the trials of dead workers: {report.requeued}")
 
 
-def _set_threads(args: argparse.Namespace) -> None:
-    if args.threads < 1:
-        raise ValueError(f"--threads must be >= 1, got {args.threads}.")
-    import torch as th
-
-    th.set_num_threads(args.threads)
-
-
 def _run_settings(args: argparse.Namespace) -> dict[str, Any]:
     """The run settings shared by beta studies and searches (env, method, budget, seeds, evaluation)."""
     return dict(
         env_id=args.env_id,
         algo=args.algo,
         steps=args.steps,
-        seeds=_seeds(args),
+        seeds=list(args.seeds),
         hyperparams=list(args.hp),
         env_kwargs=list(args.env_kwargs),
         metric=args.metric,
@@ -493,7 +475,7 @@ def _beta(args: argparse.Namespace) -> int:
     from sb3_vlog.tune.plotting import beta_study_points, format_points, plot_beta_study
 
     _quiet_optuna()
-    _set_threads(args)
+    set_threads(args.threads)
     config = None
     if _creating(args):
         config = BetaStudyConfig(
@@ -539,9 +521,9 @@ def _beta(args: argparse.Namespace) -> int:
         report = run_planned_trials(study, objective, n_trials=args.max_trials, wait=not args.no_wait, on_trial=on_trial)
     _print_report(report)
     print(format_points(beta_study_points(study)))
-    if args.plot:
+    if args.figure:
         try:
-            print(f"wrote {plot_beta_study(study, args.plot)}")
+            print(f"wrote {plot_beta_study(study, args.figure)}")
         except ValueError as err:
             print(f"no plot: {err}", file=sys.stderr)
     return _failed_trials(failed, report.ran)
@@ -555,7 +537,7 @@ def _search(args: argparse.Namespace) -> int:
     from sb3_vlog.tune.study import count_finished
 
     _quiet_optuna()
-    _set_threads(args)
+    set_threads(args.threads)
     config = None
     if _creating(args):
         config = SearchConfig(
@@ -627,7 +609,7 @@ def _plot(args: argparse.Namespace) -> int:
     _quiet_optuna()
     study = _load(args.study_name, _existing_storage(args))
     print(format_points(beta_study_points(study)))
-    out = plot_beta_study(study, args.out or f"{args.study_name}.png", title=args.title)
+    out = plot_beta_study(study, args.figure or f"{args.study_name}.png", title=args.title)
     print(f"wrote {out}")
     return 0
 

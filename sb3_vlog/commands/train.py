@@ -11,8 +11,10 @@ from sb3_vlog.commands.parsing import (
     add_device,
     add_env,
     add_eval_episodes,
+    add_jobs,
     add_progress,
     add_seed,
+    add_seeds,
     add_threads,
     add_verbose,
     method_name,
@@ -44,7 +46,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "train_stats.csv, tb/, checkpoint/ and, once finished, model.zip and result.json into its directory.",
         examples=[
             "sb3-vlog train --env sb3_vlog/Maze-v0 --algo vlog --steps 3000",
-            "sb3-vlog train --env sb3_vlog/Maze-v0 --algo vlog baseline --seeds 0 1 --jobs 2 --steps 4000000 --out runs/maze",
+            "sb3-vlog train --env sb3_vlog/Maze-v0 --algo vlog baseline --seeds 0-1 --jobs 2 --steps 4000000 --out runs/maze",
             "sb3-vlog train --resume runs/maze --jobs 2",
         ],
         notes=EXIT_NOTES,
@@ -58,7 +60,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help=f"method(s), one or more of: {', '.join(method_names())} (needed unless --resume)",
     )
     add_seed(train, None, help="one seed (default: 0); --seeds runs several")
-    train.add_argument("--seeds", type=int, nargs="+", default=None, metavar="SEED", help="several seeds, e.g. 0 1 2")
+    add_seeds(train, None, what="several seeds, one run of each method per seed")
     train.add_argument("--steps", type=int, help="training budget in env steps, >= 1 (needed unless --resume)")
     train.add_argument("--teacher", default=None, metavar="PATH", help="path of a trained OracleDQN model .zip (opd only)")
     train.add_argument(
@@ -99,10 +101,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         metavar="STEPS",
         help="env steps between checkpoints (default: the evaluation interval; 0: none)",
     )
-    train.add_argument(
-        "--jobs", type=int, default=1, metavar="N", help="parallel runs, one process each; one per core is fastest"
-    )
-    add_threads(train, 1, what="each run")
+    add_jobs(train, 1, what="parallel runs, one process each; one per core is fastest")
+    add_threads(train, what="each run")
     add_device(train)
     add_progress(train, True)
     add_verbose(train)
@@ -124,7 +124,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "on stderr names the problem).",
     )
     plot.add_argument("dirs", nargs="+", metavar="DIR", help="run directories or their parents")
-    plot.add_argument("--out", default="plots", metavar="DIR", help="where to write the PNG files")
+    plot.add_argument("--out", default="plots", metavar="DIR", help="directory of the PNG files")
     plot.add_argument(
         "--metric",
         choices=["return", "success", "eps_success"],
@@ -172,8 +172,6 @@ def _train_requests(args: argparse.Namespace) -> list[RunRequest]:
     from sb3_vlog.experiments.parallel import RunRequest
     from sb3_vlog.registry import get_method
 
-    if args.jobs < 1 or args.threads < 1:
-        raise ValueError(f"--jobs and --threads must be >= 1, got {args.jobs} and {args.threads}.")
     if args.resume is not None:
         dirs: list[Path] = []
         for given in map(Path, args.resume):

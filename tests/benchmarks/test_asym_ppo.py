@@ -7,7 +7,7 @@ import pytest
 
 def test_tiny_run_prints_mean_and_sem_per_evaluation(capsys: pytest.CaptureFixture[str], load_script) -> None:
     module = load_script("benchmarks/asym_ppo.py")
-    args = ["--seeds", "2", "--steps", "64", "--eval-every", "32", "--episodes", "1", "--n-envs", "2"]
+    args = ["--seeds", "0-1", "--steps", "64", "--eval-every", "32", "--episodes", "1", "--n-envs", "2"]
     module.main([*args, "--n-steps", "16", "--batch-size", "32", "--n-epochs", "1"])
     lines = [line for line in capsys.readouterr().out.splitlines() if not line.startswith("#")]
     assert lines[0].split() == ["steps", "asym-ppo", "ppo-executor"]

@@ -18,7 +18,7 @@ def benchmark_output(script: str, *args: str) -> str:
 
 
 def test_hint_bandit_main_job_prints_the_table_and_writes_the_figure(tmp_path: Path) -> None:
-    args = ["--seeds", "2", "--steps", "300", "--algos", "vlog", "baseline", "--eval-episodes", "20", "--out", str(tmp_path)]
+    args = ["--seeds", "0-1", "--steps", "300", "--algos", "vlog", "baseline", "--eval-episodes", "20", "--out", str(tmp_path)]
     out = benchmark_output("hint_bandit.py", *args)
     for algo in ("vlog", "baseline"):
         row = re.search(rf"^{algo}\s+([0-9.]+) ± ([0-9.]+)\s", out, re.MULTILINE)
@@ -30,7 +30,7 @@ def test_hint_bandit_main_job_prints_the_table_and_writes_the_figure(tmp_path: P
 
 def test_maze_benchmark_runs_in_parallel_and_reports(tmp_path: Path) -> None:
     common = ["--out", str(tmp_path), "--max-episode-steps", "50"]
-    args = ["--seeds", "1", "--steps", "600", "--algos", "vlog", "baseline", "--eval-episodes", "2", "--jobs", "2"]
+    args = ["--seeds", "0", "--steps", "600", "--algos", "vlog", "baseline", "--eval-episodes", "2", "--jobs", "2"]
     out = benchmark_output("maze.py", *args, *common, "--learning-starts", "200", "--hp", "policy_kwargs.hidden_size=16")
     assert re.search(r"^vlog\s+1\s+600-600\s", out, re.MULTILINE), out
     pngs = (
@@ -62,7 +62,7 @@ def test_maze_benchmark_runs_asymmetric_ppo_and_resumes_it(tmp_path: Path) -> No
     import json
 
     common = ["--out", str(tmp_path), "--max-episode-steps", "50"]
-    args = ["--seeds", "1", "--steps", "256", "--algos", "asym-ppo", "--eval-episodes", "2", "--jobs", "1"]
+    args = ["--seeds", "0", "--steps", "256", "--algos", "asym-ppo", "--eval-episodes", "2", "--jobs", "1"]
     ppo = ["--hp", "n_steps=64", "batch_size=32", "--checkpoint-freq", "100"]
     out = benchmark_output("maze.py", *args, *common, *ppo)
     assert re.search(r"^asym-ppo\s+1\s+250-250\s", out, re.MULTILINE), out
@@ -105,6 +105,6 @@ def test_hint_bandit_runs_an_on_policy_method_with_its_own_settings(tmp_path: Pa
     module = load_script("benchmarks/hint_bandit.py")
     assert module.settings_of("asym-ppo") == module.ON_POLICY_SETTINGS
     assert module.settings_of("vlog") == module.SETTINGS
-    args = ["--seeds", "1", "--steps", "256", "--algos", "asym-ppo", "--eval-episodes", "10", "--out", str(tmp_path)]
+    args = ["--seeds", "0", "--steps", "256", "--algos", "asym-ppo", "--eval-episodes", "10", "--out", str(tmp_path)]
     out = benchmark_output("hint_bandit.py", *args)
     assert re.search(r"^asym-ppo\s+[0-9.]+ ± [0-9.]+\s", out, re.MULTILINE), out

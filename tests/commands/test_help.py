@@ -46,7 +46,7 @@ def test_help_has_description_example_and_defaults(parser: argparse.ArgumentPars
     assert "Example" in text  # and --help shows it
     formatter = parser._get_formatter()
     for action in parser._actions:
-        if action.help == argparse.SUPPRESS:  # the hidden deprecated spellings
+        if action.help == argparse.SUPPRESS:  # the removed spellings, hidden: they fail with a hint
             continue
         name = "/".join(action.option_strings) or action.dest
         assert action.help and action.help.strip(), f"{parser.prog} {name}: no help line"

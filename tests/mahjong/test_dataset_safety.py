@@ -115,7 +115,7 @@ def test_a_build_of_only_junk_fails_and_leaves_the_old_dataset(
     (logs / "README.md").write_text("not a log")
     (logs / "broken.xml").write_text("<mjloggm><GO")
     before = _snapshot(old_dataset)
-    assert main(["mahjong", "build-dataset", str(logs), str(old_dataset), "--overwrite", "--workers", "1"]) == 2
+    assert main(["mahjong", "build-dataset", str(logs), str(old_dataset), "--overwrite", "--jobs", "1"]) == 2
     errors = [line for line in capsys.readouterr().err.splitlines() if "error:" in line]  # the rest: progress bars
     assert len(errors) == 1 and "no usable game" in errors[0] and "'not-a-log': 1" in errors[0] and "unchanged" in errors[0]
     assert _snapshot(old_dataset) == before and _no_build_folders(tmp_path)

@@ -18,7 +18,7 @@ def test_build_dataset_command(tenhou_logs: list[Path], tmp_path: Path, capsys: 
     shutil.copy(tenhou_logs[2], logs / "game.log")
     (logs / "notes.txt").write_text("hello")
     out = tmp_path / "ds"
-    assert main(["mahjong", "build-dataset", str(logs), str(out), "--workers", "1"]) == 0
+    assert main(["mahjong", "build-dataset", str(logs), str(out), "--jobs", "1"]) == 0
     text = capsys.readouterr().out
     meta = json.loads((out / "metadata.json").read_text())
     assert meta["counts"]["games"] == 1 and meta["counts"]["skipped_by_reason"] == {"not-a-log": 1}
@@ -31,7 +31,7 @@ def test_build_dataset_command(tenhou_logs: list[Path], tmp_path: Path, capsys: 
 
 def test_arena_command(tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch) -> None:
     out = tmp_path / "res.csv"
-    args = ["mahjong", "arena", "random", "random", "--matches", "2", "--hands", "1", "--workers", "1", "--csv", str(out)]
+    args = ["mahjong", "arena", "random", "random", "--matches", "2", "--hands", "1", "--jobs", "1", "--csv", str(out)]
     assert main(args) == 0
     text = capsys.readouterr().out
     assert "table1" in text and "±" in text and "tested" in text
@@ -58,7 +58,7 @@ def test_arena_command(tmp_path: Path, capsys: pytest.CaptureFixture[str], monke
         "1",
         "--hands",
         "1",
-        "--workers",
+        "--jobs",
         "1",
         "--loader",
         "my_loader:load",

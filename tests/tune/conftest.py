@@ -79,7 +79,7 @@ def beta_cli(storage: str, name: str, *extra: str, heartbeat: int = 1, grace: in
         "--steps",
         str(TINY_STEPS),
         "--seeds",
-        "1",
+        "0",
         *TINY_EVAL,
         "--hp",
         *TINY_HP,

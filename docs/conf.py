@@ -21,6 +21,7 @@ extensions = [
     "sphinx-mathjax-offline",  # MathJax 3 from the package, copied into the build: math renders without a network
     "sphinx.ext.viewcode",
     "sphinx_copybutton",
+    "sphinxarg.ext",  # sphinx-argparse: the CLI reference page, generated from the parsers
 ]
 myst_enable_extensions = ["dollarmath", "amsmath", "colon_fence", "deflist"]
 myst_heading_anchors = 3

@@ -186,7 +186,7 @@ def _add_train(sub: Any) -> None:
         "train",
         help="train a method offline from a dataset (CQL or behaviour cloning)",
         description="Train a method from an offline dataset with the CQL term (Q-learning + cql_alpha * "
-        "(logsumexp Q - Q[a])) or by behaviour cloning (cross-entropy + KL / |A| for VLOG). The paper's defaults "
+        "(logsumexp Q - Q[a])) or by behaviour cloning (cross-entropy + KL / number of actions for VLOG). The paper's defaults "
         f"({', '.join(f'{k}={v}' for k, v in OFFLINE_HYPERPARAMS.items())}, MahjongCNN, hidden 1024) are overridden "
         "with --hp. Writes config.json, tb/ (TensorBoard and progress.csv), checkpoints/, model.zip and result.json "
         "(held-out accuracy) into --out; an existing run there is refused unless --overwrite. A NaN/inf loss, KL or "
@@ -223,8 +223,8 @@ def _add_train(sub: Any) -> None:
         default=[],
         metavar="KEY=VALUE",
         help="overrides, e.g. batch_size=256 learning_rate=3e-4 target_update_interval=100 "
-        "policy_kwargs.hidden_size=256; objective settings cql_alpha=1.0 cql_logsumexp_over=all|legal "
-        "bc_logits_over=legal|all",
+        "policy_kwargs.hidden_size=256; objective settings cql_alpha=1.0 cql_logsumexp_over=all (or legal) "
+        "bc_logits_over=legal (or all)",
     )
     add_seed(p, 0, help="seed of the model's initialisation, the sampling and the augmentation")
     add_device(p)

@@ -1,5 +1,9 @@
 # sb3_vlog developer commands. `make test` and `make main` set up .venv first (idempotent).
 PYTHON ?= python3
+# the PyTorch build: e.g. `make setup TORCH_INDEX=https://download.pytorch.org/whl/cpu` for the CPU-only
+# wheels (a plain `pip install torch` on Linux pulls the CUDA build); TORCH_SPEC pins the version
+TORCH_SPEC ?= torch==2.13.0
+TORCH_INDEX ?=
 VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
@@ -9,7 +13,7 @@ STAMP := $(VENV)/.installed
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
-	$(PY) -m pip install -q torch==2.13.0
+	$(PY) -m pip install -q "$(TORCH_SPEC)" $(if $(TORCH_INDEX),--index-url $(TORCH_INDEX))
 	$(PY) -m pip install -q -e ".[dev]"
 	touch $(STAMP)
 

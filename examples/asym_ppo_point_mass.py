@@ -1,4 +1,4 @@
-"""Train AsymmetricPPO on the noisy point mass (continuous actions): the critic reads the oracle, the actor does not.
+"""AsymmetricPPO on the noisy point mass: the critic reads the oracle, the actor not.
 
 python examples/asym_ppo_point_mass.py [--steps 8192]
 """
@@ -15,14 +15,16 @@ from sb3_vlog.envs.point_mass import NoisyPointMassEnv
 
 
 def evaluate(model: AsymmetricPPO, episodes: int = 20) -> tuple[float, float]:
-    """Mean return and success rate, acting on the executor observation (the noisy position) alone."""
+    """Mean return and success rate, acting on the noisy position alone."""
     env = NoisyPointMassEnv()
     returns, successes = [], []
     for episode in range(episodes):
         obs, _ = env.reset(seed=1_000 + episode)
         total, truncated = 0.0, False
         while not truncated:
-            action, _ = model.predict({"observation": obs["observation"]}, deterministic=True)
+            action, _ = model.predict(
+                {"observation": obs["observation"]}, deterministic=True
+            )
             obs, reward, _, truncated, info = env.step(action)
             total += reward
         returns.append(total)
@@ -43,7 +45,10 @@ def main(steps: int) -> float:
     )
     model.learn(steps)
     mean_return, success = evaluate(model)
-    print(f"AsymmetricPPO after {steps} steps: return {mean_return:.1f} (random actions: about -82), success {success:.0%}")
+    print(
+        f"AsymmetricPPO after {steps} steps: return {mean_return:.1f} "
+        f"(random actions: about -82), success {success:.0%}"
+    )
     with tempfile.TemporaryDirectory() as tmp:
         model.save(Path(tmp) / "asym_ppo.zip")
         loaded = AsymmetricPPO.load(Path(tmp) / "asym_ppo.zip")  # no env needed to act

@@ -10,7 +10,9 @@ from pathlib import Path
 from sb3_vlog import OPDDQN, VLOGDQN, BaselineDQN, OracleDQN, SuphxDQN
 from sb3_vlog.envs.toy import OracleHintBandit
 
-COMMON = dict(learning_starts=200, train_freq=1, learning_rate=1e-3, batch_size=64, seed=0)
+COMMON = dict(
+    learning_starts=200, train_freq=1, learning_rate=1e-3, batch_size=64, seed=0
+)
 
 
 def success_rate(model, needs_oracle: bool = False) -> float:
@@ -29,18 +31,32 @@ def main(steps: int) -> dict[str, float]:
     policy_kwargs = dict(hidden_size=64)
     for name, cls, extra in [
         ("vlog", VLOGDQN, {}),
-        ("vlog-no-oracle", VLOGDQN, {"policy_kwargs": dict(hidden_size=64, posterior_input="executor")}),
+        (
+            "vlog-no-oracle",
+            VLOGDQN,
+            {"policy_kwargs": dict(hidden_size=64, posterior_input="executor")},
+        ),
         ("baseline", BaselineDQN, {}),
         ("suphx", SuphxDQN, {}),
     ]:
-        model = cls("MultiInputPolicy", OracleHintBandit(), **{"policy_kwargs": policy_kwargs, **COMMON, **extra})
+        model = cls(
+            "MultiInputPolicy",
+            OracleHintBandit(),
+            **{"policy_kwargs": policy_kwargs, **COMMON, **extra},
+        )
         results[name] = success_rate(model.learn(steps))
-    teacher = OracleDQN("MultiInputPolicy", OracleHintBandit(), policy_kwargs=policy_kwargs, **COMMON).learn(steps)
+    teacher = OracleDQN(
+        "MultiInputPolicy", OracleHintBandit(), policy_kwargs=policy_kwargs, **COMMON
+    ).learn(steps)
     results["oracle (cheating)"] = success_rate(teacher, needs_oracle=True)
     with tempfile.TemporaryDirectory() as tmp:
         teacher.save(Path(tmp) / "teacher.zip")
         student = OPDDQN(
-            "MultiInputPolicy", OracleHintBandit(), teacher=Path(tmp) / "teacher.zip", policy_kwargs=policy_kwargs, **COMMON
+            "MultiInputPolicy",
+            OracleHintBandit(),
+            teacher=Path(tmp) / "teacher.zip",
+            policy_kwargs=policy_kwargs,
+            **COMMON,
         )
         results["opd"] = success_rate(student.learn(steps))
     for name, value in results.items():

@@ -1,4 +1,4 @@
-"""VLOG on the paper's 10x10 maze, with the paper's MLP encoder, then the latent PCA figure.
+"""VLOG on the paper's 10x10 maze with the paper's MLP encoder, then the latent PCA.
 
 python examples/maze.py [--steps 3000] [--out maze_example]
 """
@@ -19,7 +19,10 @@ def main(steps: int, out: str) -> None:
         "MultiInputPolicy",
         env,
         learning_starts=min(50_000, steps // 5),
-        policy_kwargs=dict(features_extractor_class=MLPEncoder, features_extractor_kwargs=dict(features_dim=256)),
+        policy_kwargs=dict(
+            features_extractor_class=MLPEncoder,
+            features_extractor_kwargs=dict(features_dim=256),
+        ),
         seed=0,
     )
     model.learn(steps, progress_bar=True)
@@ -49,7 +52,12 @@ def build_parser() -> argparse.ArgumentParser:
     """The example's options."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=3_000)
-    parser.add_argument("--out", default="maze_example", metavar="DIR", help="directory of the model and the figure")
+    parser.add_argument(
+        "--out",
+        default="maze_example",
+        metavar="DIR",
+        help="directory of the model and the figure",
+    )
     return parser
 
 

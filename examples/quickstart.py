@@ -25,10 +25,14 @@ def main(steps: int) -> float:
     hits = 0
     for episode in range(200):
         obs, info = env.reset(seed=1_000 + episode)
-        action, _ = model.predict({"observation": obs["observation"]}, deterministic=True)  # executor only
+        executor = {"observation": obs["observation"]}  # no oracle when acting
+        action, _ = model.predict(executor, deterministic=True)
         hits += int(action) == int(env.key[info["context"]])
     success = hits / 200
-    print(f"VLOG after {steps} steps: right action in {success:.0%} of the contexts, beta {model.beta:.2e}")
+    print(
+        f"VLOG after {steps} steps: right action in {success:.0%} of the contexts, "
+        f"beta {model.beta:.2e}"
+    )
     return success
 
 

@@ -312,10 +312,42 @@ def test_intersphinx_inventories_are_local_and_current() -> None:
 
 
 def test_every_example_is_on_the_examples_page() -> None:
+    """Each example is shown whole, included from its file (so the page cannot drift from it)."""
     page = (ROOT / "docs" / "guide" / "examples.md").read_text()
     for example in sorted((ROOT / "examples").glob("*.py")):
-        assert f"examples/{example.name}" in page, example.name
+        assert f"```{{literalinclude}} ../../examples/{example.name}\n" in page, example.name
+        wide = [n for n, line in enumerate(example.read_text().splitlines(), 1) if len(line) > 88]
+        assert not wide, f"{example.name}: lines {wide} are wider than the page's 88 columns"
     assert "guide/examples" in (ROOT / "docs" / "index.md").read_text()
+
+
+QUICKSTART_START = "<!-- quickstart: start (docs/guide/quickstart.md shows this section too) -->"
+QUICKSTART_END = "<!-- quickstart: end -->"
+
+
+def test_the_readme_and_the_docs_share_one_quickstart() -> None:
+    readme = (ROOT / "README.md").read_text()
+    assert readme.count(QUICKSTART_START) == 1 and readme.count(QUICKSTART_END) == 1
+    page = (ROOT / "docs" / "guide" / "quickstart.md").read_text()
+    include = f'```{{include}} ../../README.md\n:start-after: "{QUICKSTART_START}"\n:end-before: "{QUICKSTART_END}"\n```'
+    assert include in page
+    assert "model.learn(1_200)" not in page  # no second copy to drift
+
+
+def test_the_quickstart_prints_what_it_says(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    readme = (ROOT / "README.md").read_text()
+    section = readme.split(QUICKSTART_START)[1].split(QUICKSTART_END)[0]
+    code = BLOCK.findall(section)[0]
+    expected = re.findall(r"^```text\n(.*?)^```", section, re.S | re.M)[0].strip()
+    monkeypatch.chdir(tmp_path)
+    exec(compile(code, "README.md [quickstart]", "exec"), {"__name__": "__docs__"})
+    printed = capsys.readouterr().out.strip()
+    number = r"[0-9.]+(?:e[-+][0-9]+)?"
+    shape = re.sub(number, lambda _: number, re.escape(expected).replace(r"\-", "-"))
+    assert re.fullmatch(shape, printed), f"the README says it prints {expected!r}, it printed {printed!r}"
+    assert int(re.search(r"(\d+)%", printed).group(1)) >= 90  # type: ignore[union-attr]
 
 
 def test_the_package_metadata_links_to_the_docs_and_the_repository() -> None:

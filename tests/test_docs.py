@@ -344,8 +344,8 @@ def test_the_quickstart_prints_what_it_says(
     monkeypatch.chdir(tmp_path)
     exec(compile(code, "README.md [quickstart]", "exec"), {"__name__": "__docs__"})
     printed = capsys.readouterr().out.strip()
-    number = r"[0-9.]+(?:e[-+][0-9]+)?"
-    shape = re.sub(number, lambda _: number, re.escape(expected).replace(r"\-", "-"))
+    number = r"[0-9]+(?:\.[0-9]+)?(?:e[-+][0-9]+)?"
+    shape = number.join(re.escape(text) for text in re.split(number, expected))  # any numbers, the same words
     assert re.fullmatch(shape, printed), f"the README says it prints {expected!r}, it printed {printed!r}"
     assert int(re.search(r"(\d+)%", printed).group(1)) >= 90  # type: ignore[union-attr]
 

@@ -58,6 +58,8 @@ nitpick_ignore = [
     ("py:class", "stable_baselines3.common.buffers.DictReplayBuffer"),
 ]
 suppress_warnings = ["myst.header"]
+# keep "--" as written (option names in the CLI reference come as plain text): quotes and ellipses only
+smartquotes_action = "qe"
 
 
 def _defining_module(module: str, fullname: str) -> str | None:

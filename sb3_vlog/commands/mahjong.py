@@ -186,7 +186,8 @@ def _add_train(sub: Any) -> None:
         "train",
         help="train a method offline from a dataset (CQL or behaviour cloning)",
         description="Train a method from an offline dataset with the CQL term (Q-learning + cql_alpha * "
-        "(logsumexp Q - Q[a])) or by behaviour cloning (cross-entropy + KL / number of actions for VLOG). The paper's defaults "
+        "(logsumexp Q - Q[a])) or by behaviour cloning (cross-entropy + KL / number of actions for VLOG). "
+        "The paper's defaults "
         f"({', '.join(f'{k}={v}' for k, v in OFFLINE_HYPERPARAMS.items())}, MahjongCNN, hidden 1024) are overridden "
         "with --hp. Writes config.json, tb/ (TensorBoard and progress.csv), checkpoints/, model.zip and result.json "
         "(held-out accuracy) into --out; an existing run there is refused unless --overwrite. A NaN/inf loss, KL or "

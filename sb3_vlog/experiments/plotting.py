@@ -28,6 +28,17 @@ class RunCurve:
     eps_success_rates: np.ndarray | None = None
     label: str | None = None
     """What figures and tables call the run's group (default: its method)."""
+    mean_success_rates: np.ndarray | None = None
+    """Success of the greedy policy on the prior mean (the ``prior_mean`` protocol of a VLOG run whose
+    greedy evaluation samples its latent), else None."""
+    greedy_samples_latent: bool = False
+    """Whether the run's greedy evaluation sampled the latent (``deterministic_latent="sample"``)."""
+
+    @property
+    def deterministic_success_rates(self) -> np.ndarray | None:
+        """The success of the run's deterministic greedy policy: the prior mean's for a VLOG run that
+        samples when greedy (None if it was not evaluated), else the greedy evaluation's."""
+        return self.mean_success_rates if self.greedy_samples_latent else self.success_rates
 
     @property
     def name(self) -> str:
@@ -106,8 +117,12 @@ def read_run_curve(run_dir: Path) -> RunCurve:
         mean_returns = results.mean(axis=1)
     except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as err:
         raise ValueError(f"{evaluations} cannot be read ({type(err).__name__}: {err})") from None
-    successes = arrays.get("successes")
-    eps = arrays.get("eps_successes")
+
+    def rates(key: str) -> np.ndarray | None:
+        values = arrays.get(key)
+        return values.mean(axis=1) if values is not None and values.size else None
+
+    policy_kwargs = (config.get("hyperparams") or {}).get("policy_kwargs") or {}
     return RunCurve(
         run_dir=run_dir,
         env_id=env_id,
@@ -115,8 +130,10 @@ def read_run_curve(run_dir: Path) -> RunCurve:
         seed=seed,
         timesteps=timesteps,
         mean_returns=mean_returns,
-        success_rates=successes.mean(axis=1) if successes is not None and successes.size else None,
-        eps_success_rates=eps.mean(axis=1) if eps is not None and eps.size else None,
+        success_rates=rates("successes"),
+        eps_success_rates=rates("eps_successes"),
+        mean_success_rates=rates("mean_successes"),
+        greedy_samples_latent=policy_kwargs.get("deterministic_latent") == "sample",
     )
 
 

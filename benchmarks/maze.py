@@ -7,17 +7,17 @@ writes the learning curves and the latent PCA (Fig. 2C, with the four wall-separ
 Fig. 2D marked) as PNG files. Every run writes as it goes, so ``--report`` summarises runs that
 are still going or were cut short (up to the step they reached), and ``--resume`` continues them.
 
-    python benchmarks/maze.py --seeds 2 --steps 4000000 --algos vlog baseline vlog-no-oracle --jobs 2
+    python benchmarks/maze.py --seeds 0 1 --steps 4000000 --algos vlog baseline vlog-no-oracle --jobs 2
     python benchmarks/maze.py --report --out runs/maze4m        # the table and figures of those runs
     python benchmarks/maze.py --resume --out runs/maze4m --jobs 2
-    python benchmarks/maze.py --seeds 8 --seed-batch 4 --jobs 2 --algos vlog baseline --out runs/maze8   # 4 seeds a process
+    python benchmarks/maze.py --seeds 0-7 --seed-batch 4 --jobs 2 --algos vlog baseline --out runs/maze8   # 4 seeds a process
 
 VLOG runs act on a sample of the prior, also in greedy evaluation, as the paper's authors do
 (``policy_kwargs.deterministic_latent="sample"``); ``--hp`` adds or overrides settings. A method
 without a replay buffer (``asym-ppo``) keeps SB3's PPO settings with the maze's discount
 (:data:`ON_POLICY_SETTINGS`); it checkpoints and resumes like the others (without a replay buffer).
 
-    python benchmarks/maze.py --algos asym-ppo --seeds 2 --checkpoint-freq 100000 --out runs/maze4m
+    python benchmarks/maze.py --algos asym-ppo --seeds 0 1 --checkpoint-freq 100000 --out runs/maze4m
 """
 
 from __future__ import annotations
@@ -31,6 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
+from sb3_vlog.commands.parsing import CommandParser, add_jobs, add_seeds, add_threads, positive_int
 from sb3_vlog.common.settings import parse_assignments
 from sb3_vlog.experiments.checkpoint import has_checkpoint
 from sb3_vlog.experiments.parallel import RunRequest, run_many
@@ -92,13 +93,21 @@ def relapses(rates: np.ndarray, level: float = 0.9) -> str:
 
 
 def print_per_seed(by_algo: dict[str, list], width: int, cell: Callable[[np.ndarray, np.ndarray], str]) -> None:
-    """One line per method: ``cell(timesteps, success rates)`` of each seed, greedy (epsilon-greedy)."""
+    """
+    One line per method: ``cell(timesteps, success rates)`` of each seed, as
+    ``greedy (epsilon-greedy) [deterministic greedy]``; the last is shown only where it is another
+    policy than the greedy one (VLOG sampling its latent when greedy: the prior mean's greedy policy).
+    """
     for algo, algo_runs in sorted(by_algo.items()):
         cells = []
         for run in sorted(algo_runs, key=lambda r: r.seed):
             greedy = cell(run.timesteps, run.success_rates) if run.success_rates is not None else "-"
             eps = cell(run.timesteps, run.eps_success_rates) if run.eps_success_rates is not None else "-"
-            cells.append(f"seed {run.seed}: {greedy} ({eps})")
+            text = f"seed {run.seed}: {greedy} ({eps})"
+            if run.greedy_samples_latent:
+                rates = run.deterministic_success_rates
+                text += f" [{cell(run.timesteps, rates) if rates is not None else 'not evaluated'}]"
+            cells.append(text)
         print(f"  {algo:<{width}}" + "; ".join(cells))
 
 
@@ -132,9 +141,13 @@ def report(out: Path, max_episode_steps: int, label_by: str = "algo") -> None:
             f"{algo:<{w}}{len(algo_runs):>6}{f'{min(steps):,}-{max(steps):,}':>20}{mean_sem(finals):>15}"
             f"{mean_sem(eps):>18}{mean_sem(means):>14}{f'{reached}/{episodes}':>27}{wall:>12}"
         )
-    print("per seed: first evaluation with greedy success >= 0.9 (epsilon-greedy):")
+    print(
+        "(greedy: a VLOG run sampling its latent acts on a prior sample also when greedy, the authors' protocol; "
+        "[...]: its deterministic greedy policy, the prior mean, for comparison with another method's greedy argmax)"
+    )
+    print("per seed: first evaluation with greedy success >= 0.9 (epsilon-greedy) [prior-mean greedy]:")
     print_per_seed(by_algo, w, first_solved)
-    print("per seed: after that, greedy (epsilon-greedy) evaluations below 0.9 / evaluations:")
+    print("per seed: after that, greedy (epsilon-greedy) [prior-mean greedy] evaluations below 0.9 / evaluations:")
     print_per_seed(by_algo, w, lambda _, rates: relapses(rates))
     window = 100_000
     print(f"training episodes that reached the goal per {window:,} env steps (reached/ended):")
@@ -154,9 +167,12 @@ def report(out: Path, max_episode_steps: int, label_by: str = "algo") -> None:
         print(f"wrote {path}")
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--seeds", type=int, default=2, help="number of seeds per method (0..K-1)")
+def build_parser() -> argparse.ArgumentParser:
+    """The benchmark's options (the same names and meanings as ``sb3-vlog train``'s)."""
+    parser = CommandParser(
+        prog="python benchmarks/maze.py", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    add_seeds(parser, [0, 1], what="the seeds of every method")
     parser.add_argument("--steps", type=int, default=4_000_000, help="env steps per run (the paper: 4,000,000)")
     parser.add_argument("--algos", nargs="+", default=["vlog", "baseline", "vlog-no-oracle"], help="methods")
     parser.add_argument("--learning-starts", type=int, default=None, help="default: min(50,000, steps / 10)")
@@ -169,15 +185,15 @@ def main() -> None:
         default=None,
         help="env steps between checkpoints, for --resume (default: one per evaluation, max(steps / 200, 5000))",
     )
-    parser.add_argument("--out", default="runs/maze", help="where runs and figures are written")
-    parser.add_argument("--jobs", type=int, default=2, help="parallel runs, one process each (one per core)")
-    parser.add_argument("--threads", type=int, default=1, help="torch threads per run")
+    parser.add_argument("--out", default="runs/maze", metavar="DIR", help="directory of the runs and figures")
+    add_jobs(parser, 2, what="parallel runs, one process each (one per core)")
+    add_threads(parser, what="each run")
     parser.add_argument(
         "--seed-batch",
-        type=int,
+        type=positive_int,
         default=1,
         metavar="K",
-        help="train up to K seeds of vlog, vlog-no-oracle or baseline in one process as one seed batch "
+        help="train up to K of the --seeds of vlog, vlog-no-oracle or baseline in one process as one seed batch "
         "(sb3_vlog.common.seed_batch); other methods one run per process",
     )
     parser.add_argument("--report", action="store_true", help="only print the table and write the figures of --out")
@@ -188,8 +204,11 @@ def main() -> None:
         default="algo",
         help="--report groups runs by method, or by their parent directory below --out (variants of one method)",
     )
-    args = parser.parse_args()
+    return parser
 
+
+def main() -> None:
+    args = build_parser().parse_args()
     out = Path(args.out)
     started = time.perf_counter()
     if args.report:
@@ -217,7 +236,7 @@ def main() -> None:
             if get_method(algo).vlog:
                 policy_kwargs = {"deterministic_latent": "sample", **hyperparams.get("policy_kwargs", {})}
                 hyperparams["policy_kwargs"] = policy_kwargs
-            for seed in range(args.seeds):
+            for seed in args.seeds:
                 requests.append(
                     RunRequest(
                         MAZE_ID,
@@ -231,8 +250,6 @@ def main() -> None:
                         checkpoint_freq=args.checkpoint_freq,
                     )
                 )
-    if args.seed_batch < 1:
-        parser.error(f"--seed-batch must be >= 1, got {args.seed_batch}")
     outcomes = run_many(requests, jobs=args.jobs, threads=args.threads, seed_batch=args.seed_batch)
     for outcome in outcomes:
         if outcome.result is None:

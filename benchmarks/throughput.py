@@ -55,6 +55,7 @@ from tqdm import tqdm
 
 import sb3_vlog.envs  # noqa: F401  (registers the env ids)
 from sb3_vlog import VLOGDQN, BaselineDQN, MinAtarCNN
+from sb3_vlog.commands.parsing import CommandParser, add_threads, positive_int
 from sb3_vlog.common.precision import PRECISIONS
 from sb3_vlog.registry import env_defaults
 
@@ -241,8 +242,9 @@ class TimedRun:
         return self.timer.throughput()
 
 
-def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+def build_parser() -> argparse.ArgumentParser:
+    """The benchmark's options (the same names and meanings as the ``sb3-vlog`` commands')."""
+    parser = CommandParser(prog="python benchmarks/throughput.py", description=__doc__.splitlines()[0])
     parser.add_argument(
         "--env",
         choices=sorted(ENV_IDS),
@@ -253,7 +255,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     parser.add_argument("--warmup", type=int, default=2_000, help="random-action env steps first (learning_starts)")
     parser.add_argument("--buffer-size", type=int, default=100_000, help="replay-buffer size of every algorithm")
     parser.add_argument("--device", default="cpu", help="torch device: cpu or cuda")
-    parser.add_argument("--threads", type=int, default=1, help="torch.set_num_threads")
+    add_threads(parser, what="the benchmark")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument(
         "--precision",
@@ -278,15 +280,19 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     )
     parser.add_argument(
         "--seed-batch",
-        type=int,
+        type=positive_int,
         default=1,
         metavar="K",
         help="instead: 1 seed vs K seeds as one SeedBatch (VLOGDQN and BaselineDQN, fp32 and bf16); "
         "last line: vlog <env> seed-batch speedup: X",
     )
+    return parser
+
+
+def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
+    """The options of ``argv``, checked."""
+    parser = build_parser()
     args = parser.parse_args(argv)
-    if args.seed_batch < 1:
-        parser.error(f"--seed-batch must be >= 1, got {args.seed_batch}")
     if args.seed_batch > 1 and args.env != "maze":
         parser.error("--seed-batch runs MLP encoders only: use it with --env maze (the MinAtar CNN is refused)")
     if args.steps < 1 or args.warmup < 1:

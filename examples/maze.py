@@ -1,4 +1,4 @@
-"""VLOG on the paper's 10x10 maze, with the paper's network (paper_policy_kwargs), then the latent PCA figure.
+"""VLOG on the paper's 10x10 maze with the paper's network, then the latent PCA.
 
 python examples/maze.py [--steps 3000] [--out maze_example]
 """
@@ -19,7 +19,7 @@ def main(steps: int, out: str) -> None:
         "MultiInputPolicy",
         env,
         learning_starts=min(50_000, steps // 5),
-        policy_kwargs=paper_policy_kwargs(env),  # the 2-layer MLP encoder, hidden 256 (App. C)
+        policy_kwargs=paper_policy_kwargs(env),  # the paper's MLP, hidden 256
         seed=0,
     )
     model.learn(steps, progress_bar=True)
@@ -45,9 +45,19 @@ def main(steps: int, out: str) -> None:
     print(f"wrote {Path(out) / 'latent_pca.png'}")
 
 
-if __name__ == "__main__":
-    parser = argparse.ArgumentParser()
+def build_parser() -> argparse.ArgumentParser:
+    """The example's options."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=3_000)
-    parser.add_argument("--out", default="maze_example")
-    args = parser.parse_args()
+    parser.add_argument(
+        "--out",
+        default="maze_example",
+        metavar="DIR",
+        help="directory of the model and the figure",
+    )
+    return parser
+
+
+if __name__ == "__main__":
+    args = build_parser().parse_args()
     main(args.steps, args.out)

@@ -14,6 +14,7 @@ import contextlib
 import io
 import json
 import pathlib
+from collections.abc import Iterable
 from typing import Any, ClassVar, NamedTuple, TypeVar
 
 import numpy as np
@@ -32,7 +33,6 @@ from sb3_vlog.common.buffers import (
     next_action_masks_of,
 )
 from sb3_vlog.common.compact_buffer import CompactDictReplayBuffer, compact_buffer_supported
-from sb3_vlog.common.deprecation import renamed_attributes
 from sb3_vlog.common.guards import check_finite_logs, check_int, check_range
 from sb3_vlog.common.masking import check_action_masks, get_action_masks, is_masking_supported, sample_valid_actions
 from sb3_vlog.common.oracle import DEFAULT_ORACLE_KEYS, ObservationSplit, normalize_oracle_keys
@@ -44,6 +44,7 @@ from sb3_vlog.common.save_util import (
     class_path,
     policy_kwargs_differences,
     read_saved_data,
+    save_model_atomically,
 )
 from sb3_vlog.common.subnormals import check_flush_denormal, flush_subnormals
 from sb3_vlog.common.td import double_dqn_target
@@ -64,7 +65,7 @@ HYPERPARAMETER_DOCS = """\
         run: pass the training budget, as :func:`~sb3_vlog.experiments.runner.run_experiment` does
     :param learning_starts: env steps of uniformly random actions before learning starts (50,000)
     :param batch_size: minibatch size of each gradient step (128)
-    :param tau: soft-update coefficient of the target network (1 = the paper's hard copy)
+    :param tau: soft-update coefficient of the target network, in [0, 1] as SB3 (1 = the paper's hard copy, 0 never updates it)
     :param gamma: discount factor (0.995)
     :param train_freq: update the model every ``train_freq`` steps (4)
     :param gradient_steps: gradient steps after each rollout (1)
@@ -196,7 +197,7 @@ class GuidedDQNBase(DQN):
         buffer_size = check_int("buffer_size", buffer_size, 1, owner)
         learning_starts = check_int("learning_starts", learning_starts, 0, owner)
         batch_size = check_int("batch_size", batch_size, 1, owner)
-        check_range("tau", tau, 0.0, 1.0, owner, low_open=True, hint="1 is the hard target copy of the paper.")
+        check_range("tau", tau, 0.0, 1.0, owner, hint="1 is the hard target copy of the paper, 0 never updates the target.")
         check_range("gamma", gamma, 0.0, 1.0, owner, hint="It is the discount factor.")
         if isinstance(train_freq, tuple):
             if len(train_freq) != 2 or train_freq[1] not in ("step", "episode"):
@@ -547,6 +548,22 @@ class GuidedDQNBase(DQN):
     def _excluded_save_params(self) -> list[str]:
         return [*super()._excluded_save_params(), "_last_action_masks", "split", "_run_precision"]
 
+    def save(
+        self,
+        path: str | pathlib.Path | io.BufferedIOBase,
+        exclude: Iterable[str] | None = None,
+        include: Iterable[str] | None = None,
+    ) -> None:
+        """
+        SB3's ``save``, atomic for a path: the zip is written to a temporary file beside ``path`` and
+        renamed over it, so a failed save (e.g. a full disk) leaves the previous file loadable.
+
+        :param path: the file (``"model"`` is saved as ``model.zip``, as SB3), or an open binary file
+        :param exclude: attributes not to save, besides the default ones
+        :param include: attributes to save even if excluded by default
+        """
+        save_model_atomically(lambda file: super(GuidedDQNBase, self).save(file, exclude, include), path)
+
     legacy_policy_module: ClassVar[str | None] = None
     """The module of the default policy in files saved before sb3_vlog stored the saving class, when it moved since."""
 
@@ -625,6 +642,3 @@ class GuidedDQNBase(DQN):
         attributes given to ``load``: a class fills in options that older files lack (VLOG's
         ``prior_kl_scale``).
         """
-
-
-__getattr__ = renamed_attributes(__name__, {"OracleDQNBase": "GuidedDQNBase"}, globals())

@@ -11,12 +11,13 @@ scheduler ending the job) does the same as Ctrl-C, and a worker whose parent is 
 
 from __future__ import annotations
 
+import contextlib
 import multiprocessing as mp
 import os
 import queue as queue_module
 import signal
 import threading
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from concurrent.futures import Future, ProcessPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -26,6 +27,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 
 from sb3_vlog.experiments.runner import (
     ExperimentResult,
+    read_run_config,
     resume_experiment,
     resume_seed_batch,
     run_experiment,
@@ -72,12 +74,15 @@ class RunRequest:
     resume: bool = False
 
     @classmethod
-    def resume_of(cls, run_dir: str | Path, device: str = "auto") -> RunRequest:
-        """The request that continues the run in ``run_dir`` (what it is comes from its ``config.json``)."""
-        import json
+    def resume_of(cls, run_dir: str | Path, device: str = "auto", steps: int | None = None) -> RunRequest:
+        """
+        The request that continues the run in ``run_dir`` (what it is comes from its ``config.json``).
 
-        config = json.loads((Path(run_dir) / "config.json").read_text())
-        return cls(config["env_id"], config["algo"], config["seed"], config["steps"], str(run_dir), device=device, resume=True)
+        :param steps: a new budget in env steps (at least the run's), else the run's
+        """
+        config = read_run_config(run_dir)
+        budget = config["steps"] if steps is None else steps
+        return cls(config["env_id"], config["algo"], config["seed"], budget, str(run_dir), device=device, resume=True)
 
     @property
     def label(self) -> str:
@@ -167,7 +172,7 @@ def _run_batch(requests: Sequence[RunRequest], callbacks: Sequence[Sequence[Base
     """Runs that differ only in their seed (see :func:`seed_batches`), as one seed batch."""
     first = requests[0]
     if first.resume:
-        return resume_seed_batch([r.out_dir for r in requests], device=first.device, callbacks=callbacks)
+        return resume_seed_batch([r.out_dir for r in requests], device=first.device, callbacks=callbacks, steps=first.steps)
     return run_seed_batch(
         first.env_id,
         first.algo,
@@ -188,7 +193,9 @@ def _run(
     request: RunRequest, callbacks: Sequence[BaseCallback] = (), progress_bar: bool = False, verbose: int = 0
 ) -> ExperimentResult:
     if request.resume:
-        return resume_experiment(request.out_dir, device=request.device, callbacks=callbacks, progress_bar=progress_bar)
+        return resume_experiment(
+            request.out_dir, device=request.device, callbacks=callbacks, progress_bar=progress_bar, steps=request.steps
+        )
     return run_experiment(
         request.env_id,
         request.algo,
@@ -237,7 +244,8 @@ def run_in_process(request: RunRequest, threads: int = 1, progress_bar: bool = T
     th.set_num_threads(threads)
     outcome = RunOutcome(request)
     try:
-        outcome.result = _run(request, progress_bar=progress_bar, verbose=verbose)
+        with sigterm_as_interrupt():  # SIGTERM stops the run as Ctrl-C does: it keeps its last checkpoint
+            outcome.result = _run(request, progress_bar=progress_bar, verbose=verbose)
     except KeyboardInterrupt:
         outcome.error = "interrupted"
     return outcome
@@ -256,7 +264,9 @@ def run_batch_in_process(requests: Sequence[RunRequest], threads: int = 1) -> li
     th.set_num_threads(threads)
     outcomes = [RunOutcome(r) for r in requests]
     try:
-        for outcome, result in zip(outcomes, _run_batch(requests), strict=True):
+        with sigterm_as_interrupt():  # SIGTERM stops the runs as Ctrl-C does: each keeps its last checkpoint
+            results = _run_batch(requests)
+        for outcome, result in zip(outcomes, results, strict=True):
             outcome.result = result
     except KeyboardInterrupt:
         for outcome in outcomes:
@@ -266,6 +276,23 @@ def run_batch_in_process(requests: Sequence[RunRequest], threads: int = 1) -> li
 
 def _raise_keyboard_interrupt(signum: int, frame: Any) -> None:
     raise KeyboardInterrupt
+
+
+@contextlib.contextmanager
+def sigterm_as_interrupt() -> Iterator[None]:
+    """
+    Within the block, ``SIGTERM`` (``kill``, a cluster scheduler ending the job) raises
+    ``KeyboardInterrupt`` as Ctrl-C does; the previous handler is restored after. A handler can
+    only be set from the main thread: elsewhere the block runs unchanged.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGTERM, _raise_keyboard_interrupt)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous if previous is not None else signal.SIG_DFL)
 
 
 def run_many(
@@ -320,9 +347,8 @@ def run_many(
     futures: list[Future[list[ExperimentResult]]] = [
         executor.submit(_run_group, group, [requests[i] for i in group]) for group in groups
     ]
-    # SIGTERM stops the runs as Ctrl-C does (a handler can only be set from the main thread)
-    on_main_thread = threading.current_thread() is threading.main_thread()
-    previous_sigterm = signal.signal(signal.SIGTERM, _raise_keyboard_interrupt) if on_main_thread else None
+    signals = contextlib.ExitStack()
+    signals.enter_context(sigterm_as_interrupt())  # SIGTERM stops the runs as Ctrl-C does
     try:
         for group, future in zip(groups, futures, strict=True):
             try:
@@ -351,8 +377,7 @@ def run_many(
                     else:
                         outcomes[i].error = "interrupted"
     finally:
-        if on_main_thread:
-            signal.signal(signal.SIGTERM, previous_sigterm or signal.SIG_DFL)
+        signals.close()
         executor.shutdown(wait=True, cancel_futures=True)
         stop.set()
         reader.join()

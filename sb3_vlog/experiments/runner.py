@@ -12,9 +12,10 @@ A run directory holds::
 
 from __future__ import annotations
 
+import contextlib
 import json
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -25,14 +26,18 @@ from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
+from stable_baselines3.common.utils import get_device
 from stable_baselines3.common.vec_env import DummyVecEnv
 
+from sb3_vlog.common.save_util import write_json
 from sb3_vlog.common.settings import merge
 from sb3_vlog.experiments.checkpoint import (
-    CHECKPOINT_DIR,
+    CHECKPOINT_DIRS,
     RunCheckpoint,
     earlier_training_time,
+    load_checkpoint_model,
     load_checkpoint_state,
+    reopen_monitor_csv,
     restore_env_state,
     set_rng_state,
     truncate_monitor_csv,
@@ -45,6 +50,7 @@ from sb3_vlog.experiments.evaluation import (
     make_eval_vec_env,
     paper_eval_freq,
 )
+from sb3_vlog.experiments.run_lock import RUN_LOCK_FILE, RunLock
 from sb3_vlog.experiments.train_log import TrainStatsLog
 from sb3_vlog.registry import env_defaults, get_method
 
@@ -202,38 +208,161 @@ def run_experiment(
         :func:`~sb3_vlog.experiments.runner.resume_experiment`)
     :return: the run's summary
     """
-    run = _prepare_run(
-        env_id,
-        algo,
-        seed,
-        steps,
-        out_dir,
-        hyperparams,
-        env_kwargs,
-        teacher,
-        eval_freq,
-        n_eval_episodes,
-        verbose,
-        device,
-        evaluate,
-        checkpoint_freq,
-        resume,
-    )
-    remaining = steps - run.model.num_timesteps
-    if remaining > 0:
-        run.model.learn(
-            remaining,
-            callback=CallbackList([*run.callbacks, *callbacks]),
-            progress_bar=progress_bar,
-            tb_log_name=algo,
-            reset_num_timesteps=run.fresh,
+    start = time.perf_counter()
+    out, freq, checkpoint_freq = _check_run(steps, seed, device, out_dir, resume, eval_freq, checkpoint_freq)
+    with _run_folder(out, resume) as started:
+        run = _prepare_run(
+            env_id,
+            algo,
+            seed,
+            steps,
+            out,
+            hyperparams,
+            env_kwargs,
+            teacher,
+            freq,
+            n_eval_episodes,
+            verbose,
+            device,
+            evaluate,
+            checkpoint_freq,
+            resume,
+            start,
         )
-    return _finish_run(run)
+        run.continue_files()
+        started.append(True)
+        remaining = steps - run.model.num_timesteps
+        if remaining > 0:
+            run.model.learn(
+                remaining,
+                callback=CallbackList([*run.callbacks, *callbacks]),
+                progress_bar=progress_bar,
+                tb_log_name=algo,
+                reset_num_timesteps=run.fresh,
+            )
+        return _finish_run(run)
+
+
+def _check_run(
+    steps: int,
+    seed: int,
+    device: str,
+    out_dir: str | Path | None,
+    resume: bool,
+    eval_freq: int | None,
+    checkpoint_freq: int | None,
+) -> tuple[Path | None, int, int]:
+    """
+    Refuse the arguments a run could only fail on later, before anything is made.
+
+    :return: the run directory, the evaluation interval and the checkpoint interval
+    """
+    if steps < 1:
+        raise ValueError(f"steps must be >= 1 env step, got {steps}.")
+    check_run_arguments(seed, device)
+    out = Path(out_dir) if out_dir is not None else None
+    if resume and out is None:
+        raise ValueError("resume=True needs the run's out_dir.")
+    freq = eval_freq or paper_eval_freq(steps)
+    if checkpoint_freq is None:
+        checkpoint_freq = freq if out is not None else 0
+    if checkpoint_freq and out is None:
+        raise ValueError("checkpoints need an out_dir.")
+    return out, freq, checkpoint_freq
+
+
+@contextlib.contextmanager
+def _run_folder(out: Path | None, resume: bool) -> Iterator[list[bool]]:
+    """
+    Make ``out`` and hold its lock (:class:`~sb3_vlog.experiments.run_lock.RunLock`) within the block
+    (``None``: nothing to make or lock). The block appends to the list it gets once training begins:
+    a fresh run that fails before that removes what it made (its files, the lock file, the directories).
+    """
+    started: list[bool] = []
+    if out is None:
+        yield started
+        return
+    created = [p for p in (out, *out.parents) if not p.exists()]  # what a failed start removes again
+    out.mkdir(parents=True, exist_ok=True)
+    lock = RunLock(out)
+    try:
+        lock.acquire()
+    except BaseException:
+        _remove_created(created)
+        raise
+    try:
+        yield started
+    except BaseException:
+        if not resume and not started:  # a fresh run that failed before training leaves nothing
+            remove_run_files(out)
+            lock.release()
+            (out / RUN_LOCK_FILE).unlink(missing_ok=True)
+            _remove_created(created)
+        raise
+    finally:
+        lock.release()
+
+
+RUN_FILES = (
+    "config.json",
+    "monitor.csv",
+    "evaluations.npz",
+    "train_stats.csv",
+    "model.zip",
+    "result.json",
+)
+"""The files a run writes into its directory."""
+RUN_DIRS = ("tb", *CHECKPOINT_DIRS)
+"""The directories a run writes into its directory."""
+
+
+def remove_run_files(out: Path) -> None:
+    """Remove the files and directories of a run (and only those) from ``out``."""
+    import shutil
+
+    for name in RUN_FILES:
+        (out / name).unlink(missing_ok=True)
+    (out / "evaluations.tmp.npz").unlink(missing_ok=True)
+    for name in RUN_DIRS:
+        shutil.rmtree(out / name, ignore_errors=True)
+
+
+def check_run_arguments(seed: int, device: str) -> None:
+    """
+    Refuse a seed or a device that a run could only fail on later (after making its directory).
+
+    :raises ValueError: naming the argument
+    """
+    if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or not 0 <= int(seed) < 2**32:
+        raise ValueError(f"seed must be an integer in [0, 2**32 - 1] (NumPy's seeds), got {seed!r}.")
+    try:
+        get_device(device)  # SB3's reading: "auto" is the GPU if there is one
+    except (RuntimeError, TypeError) as err:
+        raise ValueError(f"device {device!r} is not a torch device (auto, cpu, cuda or cuda:N): {err}") from None
+
+
+def _remove_created(created: list[Path]) -> None:
+    """Remove the directories a failed start made (innermost first), if they are empty."""
+    for path in created:
+        try:
+            path.rmdir()
+        except OSError:
+            return
+
+
+def _no_files_to_continue() -> None:
+    """A fresh run's :attr:`_Run.continue_files`: it has none."""
 
 
 @dataclass
 class _Run:
-    """A run set up by :func:`_prepare_run`: its model, envs and callbacks, before training."""
+    """
+    A run set up by :func:`_prepare_run`: its model, envs and callbacks, before training.
+
+    ``continue_files`` changes a resumed run's files for its next session (cuts ``monitor.csv`` and
+    ``train_stats.csv`` back to the checkpoint, writes an extended budget into ``config.json``):
+    called once every file of the run (of every run of a seed batch) has been read.
+    """
 
     env_id: str
     algo: str
@@ -248,6 +377,7 @@ class _Run:
     fresh: bool
     start: float
     earlier_wall_s: float
+    continue_files: Callable[[], None] = _no_files_to_continue
 
 
 def _prepare_run(
@@ -255,58 +385,47 @@ def _prepare_run(
     algo: str,
     seed: int,
     steps: int,
-    out_dir: str | Path | None,
+    out: Path | None,
     hyperparams: dict[str, Any] | None,
     env_kwargs: dict[str, Any] | None,
     teacher: str | None,
-    eval_freq: int | None,
+    freq: int,
     n_eval_episodes: int,
     verbose: int,
     device: str,
     evaluate: bool,
-    checkpoint_freq: int | None,
+    checkpoint_freq: int,
     resume: bool,
+    start: float,
 ) -> _Run:
-    """Everything of :func:`run_experiment` before ``learn``: the run directory, config, envs, model and callbacks."""
-    start = time.perf_counter()
-    if steps < 1:
-        raise ValueError(f"steps must be >= 1 env step, got {steps}.")
-    out = Path(out_dir) if out_dir is not None else None
-    if resume and out is None:
-        raise ValueError("resume=True needs the run's out_dir.")
-    if out is not None:
-        out.mkdir(parents=True, exist_ok=True)
+    """
+    Everything of :func:`run_experiment` before ``learn`` (arguments checked by :func:`_check_run`,
+    run directory locked): the config, envs, model and callbacks. A resumed run reads its whole
+    checkpoint here and changes none of its files (see :attr:`_Run.continue_files`).
+    """
     hyperparams = dict(hyperparams or {})
     off_policy = issubclass(get_method(algo).algo_class, OffPolicyAlgorithm)
     if off_policy:
         hyperparams.setdefault("buffer_size", steps)  # the paper's replay holds the whole run
-    freq = eval_freq or paper_eval_freq(steps)
-    if checkpoint_freq is None:
-        checkpoint_freq = freq if out is not None else 0
-    if checkpoint_freq and out is None:
-        raise ValueError("checkpoints need an out_dir.")
     checkpoint_state = load_checkpoint_state(out) if resume and out is not None else None
 
     monitor_path = str(out / "monitor.csv") if out is not None else None
-    if checkpoint_state is not None and monitor_path is not None:
-        truncate_monitor_csv(monitor_path, checkpoint_state["monitor_rows"])
-    env = make_env(env_id, env_kwargs, monitor_path, override_existing=checkpoint_state is None)
+    # a resumed run reads its whole checkpoint before it touches a file of the run (monitor.csv is cut after)
+    env = make_env(env_id, env_kwargs, monitor_path if checkpoint_state is None else None)
     train_env = DummyVecEnv([lambda: env])
     if checkpoint_state is None:
         train_env.seed(seed)
     eval_env = make_eval_vec_env(lambda: make_env(env_id, env_kwargs), n_eval_episodes)
     tb = str(out / "tb") if out is not None else None
+    config: dict[str, Any] = {}
     if checkpoint_state is None:
         model = build_model(env_id, algo, train_env, seed, hyperparams, teacher, tb, verbose, device)
     else:
         assert out is not None
-        model = get_method(algo).algo_class.load(
-            out / CHECKPOINT_DIR / "model.zip", env=train_env, device=device, force_reset=False
-        )
-        if isinstance(model, OffPolicyAlgorithm):  # an on-policy method refills its rollout buffer
-            model.load_replay_buffer(out / CHECKPOINT_DIR / "replay_buffer.pkl")
+        model = load_checkpoint_model(out, get_method(algo).algo_class, train_env, device)
         restore_env_state(env, checkpoint_state)
         set_rng_state(model, checkpoint_state["rng"])
+        config = read_run_config(out)
     if checkpoint_state is None:
         protocols = eval_protocols(model)
     else:  # those the run was evaluated with (a checkpoint written before "prior_mean" existed has two)
@@ -326,7 +445,7 @@ def _prepare_run(
             checkpoint_freq=checkpoint_freq,
             eval_protocols=list(protocols),
         )
-        (out / "config.json").write_text(json.dumps(_jsonable(config), indent=2))
+        write_json(out / "config.json", _jsonable(config))
 
     evaluation = PaperEvalCallback(
         eval_env, freq, seed=seed + 10_000, log_path=out, protocols=protocols, total_timesteps=steps
@@ -343,13 +462,7 @@ def _prepare_run(
     )
     if checkpoint is not None:
         run_callbacks.append(checkpoint)
-    if checkpoint_state is not None:
-        evaluation.load_state(checkpoint_state["evaluation"])
-        if checkpoint is not None:
-            checkpoint.next_checkpoint = checkpoint_state["next_checkpoint"]
-        if stats is not None:
-            stats.resume_at(model.num_timesteps)
-    return _Run(
+    run = _Run(
         env_id,
         algo,
         seed,
@@ -364,6 +477,23 @@ def _prepare_run(
         start,
         earlier_wall_s,
     )
+    if checkpoint_state is not None:
+        evaluation.load_state(checkpoint_state["evaluation"])
+        if checkpoint is not None:
+            checkpoint.next_checkpoint = checkpoint_state["next_checkpoint"]
+        assert out is not None and monitor_path is not None
+        state, path, run_dir, at = checkpoint_state, monitor_path, out, model.num_timesteps
+
+        def continue_files() -> None:
+            truncate_monitor_csv(path, state["monitor_rows"])
+            reopen_monitor_csv(env, path)
+            if config["steps"] != steps:  # resume_experiment(steps=...) extended the budget
+                write_json(run_dir / "config.json", {**config, "steps": steps})
+            if stats is not None:
+                stats.resume_at(at)
+
+        run.continue_files = continue_files
+    return run
 
 
 def _finish_run(run: _Run) -> ExperimentResult:
@@ -400,7 +530,7 @@ def _finish_run(run: _Run) -> ExperimentResult:
     )
     if out is not None and result.completed:
         model.save(out / "model.zip")
-        (out / "result.json").write_text(json.dumps(asdict(result), indent=2))
+        write_json(out / "result.json", asdict(result))
     train_env.close()
     eval_env.close()
     return result
@@ -433,6 +563,10 @@ def run_seed_batch(
     random streams; its result's ``wall_time_s`` is the batch's. A checkpointed batch resumes
     (``resume=True``) from its seeds' checkpoints, which must be at the same env step.
 
+    The K run directories are handled as :func:`run_experiment` handles one: each is locked for the
+    whole batch, a fresh batch that fails while starting removes what it made in all of them, and a
+    resumed batch reads every checkpoint of its K runs before it changes a file of any.
+
     :param seeds: the K seeds
     :param out_dirs: one run directory per seed
     :param callbacks: more callbacks, one sequence per seed (e.g. progress reports)
@@ -443,6 +577,7 @@ def run_seed_batch(
     """
     from sb3_vlog.common.seed_batch import SEED_BATCH_ATTR, SeedBatch, SeedStreams
 
+    start = time.perf_counter()
     algo_class = get_method(algo).algo_class
     if not algo_class.__dict__.get(SEED_BATCH_ATTR, False):
         raise ValueError(
@@ -456,43 +591,54 @@ def run_seed_batch(
     extra = list(callbacks) or [[] for _ in seeds]
     if len(extra) != len(seeds):
         raise ValueError(f"run_seed_batch needs one callback sequence per seed, got {len(extra)} for {len(seeds)} seeds.")
+    checked = [
+        _check_run(steps, seed, device, out, resume, eval_freq, checkpoint_freq)
+        for seed, out in zip(seeds, out_dirs, strict=True)
+    ]
     streams = SeedStreams(len(seeds), cuda=str(device).startswith("cuda"))
-    runs = []
-    for k, (seed, out) in enumerate(zip(seeds, out_dirs, strict=True)):
-        run = _prepare_run(
-            env_id,
-            algo,
-            seed,
-            steps,
-            out,
-            hyperparams,
-            env_kwargs,
-            None,
-            eval_freq,
-            n_eval_episodes,
-            verbose,
-            device,
-            evaluate,
-            checkpoint_freq,
-            resume,
-        )
-        streams.capture(k)  # seed k's random streams go on from here, as in its own run
-        runs.append(run)
-    at = {run.model.num_timesteps for run in runs}
-    if len(at) != 1:
-        raise ValueError(
-            f"run_seed_batch: the seeds' checkpoints are at different env steps ({sorted(at)}); resume them separately."
-        )
-    batch = SeedBatch([run.model for run in runs], streams)  # type: ignore[arg-type,misc]
-    remaining = steps - runs[0].model.num_timesteps
-    if remaining > 0:
-        batch.learn(
-            remaining,
-            callbacks=[CallbackList([*run.callbacks, *more]) for run, more in zip(runs, extra, strict=True)],
-            tb_log_name=algo,
-            reset_num_timesteps=runs[0].fresh,
-        )
-    return [_finish_run(run) for run in runs]
+    with contextlib.ExitStack() as folders:
+        started = [folders.enter_context(_run_folder(out, resume)) for out, _, _ in checked]
+        runs = []
+        for k, (seed, (out, freq, every)) in enumerate(zip(seeds, checked, strict=True)):
+            run = _prepare_run(
+                env_id,
+                algo,
+                seed,
+                steps,
+                out,
+                hyperparams,
+                env_kwargs,
+                None,
+                freq,
+                n_eval_episodes,
+                verbose,
+                device,
+                evaluate,
+                every,
+                resume,
+                start,
+            )
+            streams.capture(k)  # seed k's random streams go on from here, as in its own run
+            runs.append(run)
+        at = {run.model.num_timesteps for run in runs}
+        if len(at) != 1:
+            raise ValueError(
+                f"run_seed_batch: the seeds' checkpoints are at different env steps ({sorted(at)}); resume them separately."
+            )
+        batch = SeedBatch([run.model for run in runs], streams)  # type: ignore[arg-type,misc]
+        for run in runs:  # every file of every run has been read
+            run.continue_files()
+        for flag in started:
+            flag.append(True)
+        remaining = steps - runs[0].model.num_timesteps
+        if remaining > 0:
+            batch.learn(
+                remaining,
+                callbacks=[CallbackList([*run.callbacks, *more]) for run, more in zip(runs, extra, strict=True)],
+                tb_log_name=algo,
+                reset_num_timesteps=runs[0].fresh,
+            )
+        return [_finish_run(run) for run in runs]
 
 
 SEED_BATCH_SHARED = ("env_id", "algo", "steps", "hyperparams", "env_kwargs", "eval_freq", "n_eval_episodes", "checkpoint_freq")
@@ -500,20 +646,22 @@ SEED_BATCH_SHARED = ("env_id", "algo", "steps", "hyperparams", "env_kwargs", "ev
 
 
 def resume_seed_batch(
-    run_dirs: Sequence[str | Path], device: str = "auto", callbacks: Sequence[Sequence[BaseCallback]] = ()
+    run_dirs: Sequence[str | Path],
+    device: str = "auto",
+    callbacks: Sequence[Sequence[BaseCallback]] = (),
+    steps: int | None = None,
 ) -> list[ExperimentResult]:
     """
     Continue interrupted runs as one seed batch (:func:`run_seed_batch` with ``resume=True``), with
-    the settings of their ``config.json``, which must agree but for the seed.
+    the settings of their ``config.json`` (read and checked by :func:`read_run_config`), which must
+    agree but for the seed.
 
-    :raises ValueError: if the runs' settings differ (resume them separately, or in matching groups)
+    :param steps: extend the runs' budget to this many env steps (see :func:`resume_experiment`)
+    :raises FileNotFoundError: if a run has no config or no checkpoint
+    :raises ValueError: naming a damaged file, if the runs' settings differ (resume them separately,
+        or in matching groups), or for a ``steps`` below the budget
     """
-    configs = []
-    for given in run_dirs:
-        path = Path(given) / "config.json"
-        if not path.is_file():
-            raise FileNotFoundError(f"{given} is not a run directory: {path} is missing.")
-        configs.append(json.loads(path.read_text()))
+    configs = [read_run_config(run_dir) for run_dir in run_dirs]
     for config, run_dir in zip(configs[1:], run_dirs[1:], strict=True):
         differ = [key for key in SEED_BATCH_SHARED if config.get(key) != configs[0].get(key)]
         if differ:
@@ -521,11 +669,15 @@ def resume_seed_batch(
                 f"{run_dir} and {run_dirs[0]} differ in {', '.join(differ)}: they cannot resume as one seed batch."
             )
     first = configs[0]
+    if steps is not None and steps < first["steps"]:
+        raise ValueError(
+            f"{run_dirs[0]}: steps={steps} is below the run's budget ({first['steps']}): it can only be extended."
+        )
     return run_seed_batch(
         first["env_id"],
         first["algo"],
         [c["seed"] for c in configs],
-        first["steps"],
+        first["steps"] if steps is None else steps,
         list(run_dirs),
         hyperparams=first["hyperparams"],
         env_kwargs=first["env_kwargs"],
@@ -538,8 +690,49 @@ def resume_seed_batch(
     )
 
 
+CONFIG_KEYS = (
+    "env_id",
+    "algo",
+    "seed",
+    "steps",
+    "hyperparams",
+    "env_kwargs",
+    "eval_freq",
+    "n_eval_episodes",
+    "checkpoint_freq",
+)
+"""The entries of a run's ``config.json`` that a resume reads."""
+
+
+def read_run_config(run_dir: str | Path) -> dict[str, Any]:
+    """
+    The ``config.json`` of a run, checked.
+
+    :raises FileNotFoundError: if there is none
+    :raises ValueError: naming the file when it is damaged (not JSON, or an entry missing)
+    """
+    path = Path(run_dir) / "config.json"
+    if not path.is_file():
+        raise FileNotFoundError(f"{run_dir} is not a run directory: {path} is missing.")
+    try:
+        config = json.loads(path.read_text())
+    except (ValueError, UnicodeDecodeError) as err:
+        raise ValueError(
+            f"{path} is damaged ({err}); it says what the run is, so the run cannot be resumed: restore the file, "
+            "or start the run again with --overwrite."
+        ) from None
+    missing = [key for key in CONFIG_KEYS if not isinstance(config, dict) or key not in config]
+    if missing:
+        raise ValueError(f"{path} is damaged: it lacks {missing}; restore the file, or start the run again with --overwrite.")
+    return dict(config)
+
+
 def resume_experiment(
-    run_dir: str | Path, progress_bar: bool = False, device: str = "auto", callbacks: Sequence[BaseCallback] = ()
+    run_dir: str | Path,
+    progress_bar: bool = False,
+    device: str = "auto",
+    callbacks: Sequence[BaseCallback] = (),
+    steps: int | None = None,
 ) -> ExperimentResult:
     """
     Continue an interrupted run from its last checkpoint, with the settings in its ``config.json``.
@@ -552,18 +745,21 @@ def resume_experiment(
     :param progress_bar: show SB3's progress bar
     :param device: torch device
     :param callbacks: more callbacks
+    :param steps: extend the run's budget to this many env steps (at least its budget; ``config.json``
+        is updated once the checkpoint is loaded). The replay buffer keeps the size it was made with
+        (the old budget, unless ``buffer_size`` was set), so past it the oldest transitions are replaced
     :raises FileNotFoundError: if the run has no config or no checkpoint
+    :raises ValueError: naming a damaged ``config.json`` or checkpoint file, or a ``steps`` below the budget
     """
     run_dir = Path(run_dir)
-    config_path = run_dir / "config.json"
-    if not config_path.is_file():
-        raise FileNotFoundError(f"{run_dir} is not a run directory: {config_path} is missing.")
-    config = json.loads(config_path.read_text())
+    config = read_run_config(run_dir)
+    if steps is not None and steps < config["steps"]:
+        raise ValueError(f"{run_dir}: steps={steps} is below the run's budget ({config['steps']}): it can only be extended.")
     return run_experiment(
         env_id=config["env_id"],
         algo=config["algo"],
         seed=config["seed"],
-        steps=config["steps"],
+        steps=config["steps"] if steps is None else steps,
         out_dir=run_dir,
         hyperparams=config["hyperparams"],
         env_kwargs=config["env_kwargs"],

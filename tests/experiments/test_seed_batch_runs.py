@@ -12,9 +12,9 @@ import torch as th
 from stable_baselines3.common.callbacks import BaseCallback
 
 from sb3_vlog import VLOGDQN, BaselineDQN
-from sb3_vlog.commands.train import RUN_FILES
-from sb3_vlog.experiments.checkpoint import load_checkpoint_state
-from sb3_vlog.experiments.runner import run_seed_batch
+from sb3_vlog.experiments.checkpoint import CHECKPOINT_DIR, load_checkpoint_state
+from sb3_vlog.experiments.run_lock import RUN_LOCK_FILE, RunLock, RunLockedError
+from sb3_vlog.experiments.runner import RUN_FILES, resume_seed_batch, run_seed_batch
 
 MAZE = "sb3_vlog/Maze-v0"
 SHORT_MAZE = {"max_episode_steps": 60}
@@ -49,6 +49,17 @@ def test_a_resumed_seed_batch_equals_one_uninterrupted_batch(tmp_path: Path, alg
     cut = run_seed_batch(MAZE, algo, seeds, out_dirs=cut_dirs, callbacks=[[StopAt(850)], [StopAt(850)]], **settings)
     assert not any(r.completed for r in cut) and not any((d / "result.json").exists() for d in cut_dirs)
     assert {load_checkpoint_state(d)["num_timesteps"] for d in cut_dirs} == {500}
+    # a resume reads every file of every run before it changes any: a missing one in the second run
+    # leaves the first run's files (which a resume cuts back to the checkpoint) as they were
+    before = {
+        d / name: (d / name).read_bytes() for d in cut_dirs for name in ("monitor.csv", "train_stats.csv", "config.json")
+    }
+    buffer = cut_dirs[1] / CHECKPOINT_DIR / "replay_buffer.pkl"
+    buffer.rename(buffer.with_suffix(".aside"))
+    with pytest.raises(FileNotFoundError, match=r"replay_buffer\.pkl"):
+        resume_seed_batch(cut_dirs)
+    assert {path: path.read_bytes() for path in before} == before
+    buffer.with_suffix(".aside").rename(buffer)
     resumed = run_seed_batch(MAZE, algo, seeds, out_dirs=cut_dirs, resume=True, **settings)
     cls = CLASSES[algo]
     for seed, w, r in zip(seeds, whole, resumed, strict=True):
@@ -68,6 +79,20 @@ def test_a_resumed_seed_batch_equals_one_uninterrupted_batch(tmp_path: Path, alg
     # the two seeds are two runs, not one run twice
     one, two = (cls.load(tmp_path / "whole" / str(s) / "model.zip") for s in seeds)
     assert not th.equal(next(iter(one.policy.parameters())), next(iter(two.policy.parameters())))
+
+
+def test_a_seed_batch_locks_its_run_directories_and_a_failed_start_leaves_nothing(tmp_path: Path) -> None:
+    settings = dict(steps=1_200, hyperparams=SMALL, eval_freq=400, n_eval_episodes=2, env_kwargs=SHORT_MAZE)
+    dirs = [tmp_path / "batch" / str(s) for s in (1, 2)]
+    dirs[1].mkdir(parents=True)
+    with RunLock(dirs[1]), pytest.raises(RunLockedError, match="is in use by"):  # another writer holds seed 2's
+        run_seed_batch(MAZE, "vlog", [1, 2], out_dirs=dirs, **settings)
+    assert not dirs[0].exists() and [p.name for p in dirs[1].iterdir()] == [RUN_LOCK_FILE]
+    fresh = [tmp_path / "new" / "batch" / str(s) for s in (1, 2)]
+    clipped = {**SMALL, "max_grad_norm": 10.0}  # the batch refuses it once the models are built
+    with pytest.raises(ValueError, match="does not clip"):
+        run_seed_batch(MAZE, "vlog", [1, 2], out_dirs=fresh, **{**settings, "hyperparams": clipped})
+    assert not (tmp_path / "new").exists()
 
 
 def check_run_dir(run_dir: Path, algo: str, seed: int, steps: int) -> dict:
@@ -113,7 +138,7 @@ def test_a_cli_maze_seed_batch_writes_two_ordinary_runs(tmp_path: Path, algo: st
             ["--algo", "vlog", "--hp", "max_grad_norm=10"],
             "--seed-batch with --algo vlog on sb3_vlog/Maze-v0: SeedBatch does not clip",
         ),
-        (["--algo", "vlog", "--seed-batch", "0"], "--seed-batch must be >= 1"),
+        (["--algo", "vlog", "--seed-batch", "0"], "argument --seed-batch: expected an integer >= 1"),
     ],
 )
 def test_what_the_seed_batch_cannot_run_is_one_line_before_any_run(

@@ -85,6 +85,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="continue interrupted runs from their last checkpoint: run directories, or a parent of several",
     )
     train.add_argument(
+        "--trust-module",
+        action="append",
+        default=[],
+        metavar="NAME",
+        help="with --resume: a module outside sb3_vlog whose classes the checkpoint may name (e.g. your env's, "
+        "imported when it does); by default only sb3_vlog's, SB3's, gymnasium's, MinAtar's, NumPy's and torch's. "
+        "--resume reads the checkpoint without running code from it (see sb3_vlog.common.safe_load)",
+    )
+    train.add_argument(
         "--hp",
         nargs="*",
         default=[],
@@ -190,6 +199,8 @@ def _train_requests(args: argparse.Namespace) -> list[RunRequest]:
         return _resume_requests(args)
     if args.env is None or args.algo is None or args.steps is None:
         raise ValueError("--env, --algo and --steps are required (or --resume DIR to continue runs).")
+    if args.trust_module:
+        raise ValueError("--trust-module is for --resume (the modules a checkpoint may name): a new run reads none.")
     if args.steps < 1:
         raise ValueError(f"--steps must be >= 1 env step, got {args.steps}.")
     if args.eval_episodes is None:
@@ -352,9 +363,10 @@ def _resume_requests(args: argparse.Namespace) -> list[RunRequest]:
     missing = [str(d) for d in dirs if not has_checkpoint(d)]
     if missing:
         raise FileNotFoundError(f"--resume: these runs have no checkpoint to continue from: {', '.join(missing)}.")
+    trusted = tuple(args.trust_module)
     for d in dirs:
-        load_checkpoint_state(d)  # a damaged state.pkl is named now, before any run starts
-    return [RunRequest.resume_of(d, args.device, steps=args.steps) for d in dirs]
+        load_checkpoint_state(d, trusted)  # a damaged or refused state.pkl is named now, before any run starts
+    return [RunRequest.resume_of(d, args.device, steps=args.steps, trusted_modules=trusted) for d in dirs]
 
 
 def _check_runs_can_start(

@@ -13,6 +13,11 @@ A checkpoint (``checkpoint/`` in the run directory) holds everything the rest of
 Checkpoints are taken at the start of a rollout, after the previous rollout's gradient steps, so
 that a resumed run collects and trains on the same schedule as one run in one go. A new checkpoint
 is written beside the old one and swapped in only once complete.
+
+A resume reads every file of the checkpoint without running code from it
+(:mod:`sb3_vlog.common.safe_load`): ``model.zip``'s pickled entries, ``state.pkl`` and the env in
+it, and ``replay_buffer.pkl``, each with the restricted unpickler; a name it refuses (a class of a
+module the user does not trust, a function) is named in a one-line error.
 """
 
 from __future__ import annotations
@@ -24,6 +29,7 @@ import shutil
 import time
 import warnings
 import zipfile
+from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
@@ -31,11 +37,18 @@ import cloudpickle
 import numpy as np
 import torch as th
 from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.monitor import Monitor, ResultsWriter
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 
-from sb3_vlog.common.safe_load import safe_custom_objects
+from sb3_vlog.common.safe_load import (
+    RefusedGlobalError,
+    refused_message,
+    safe_custom_objects,
+    safe_load_pickle,
+    safe_unpickle,
+)
 from sb3_vlog.common.save_util import replace_atomically
 from sb3_vlog.experiments.evaluation import PaperEvalCallback
 
@@ -181,22 +194,42 @@ def has_checkpoint(run_dir: str | Path) -> bool:
     return checkpoint_state_path(run_dir).is_file()
 
 
-def load_checkpoint_state(run_dir: str | Path) -> dict[str, Any]:
-    """The ``state.pkl`` of a run's checkpoint."""
+UNREADABLE = (EOFError, pickle.UnpicklingError, AttributeError, ImportError, IndexError, KeyError, ValueError, TypeError)
+"""What unpickling a damaged checkpoint file raises."""
+
+
+def load_checkpoint_state(run_dir: str | Path, trusted_modules: Iterable[str] = ()) -> dict[str, Any]:
+    """
+    The ``state.pkl`` of a run's checkpoint, read without running code from it (its ``"env"``, the
+    training env cloudpickled, is unpickled too, the same way).
+
+    :param run_dir: the run directory
+    :param trusted_modules: modules outside sb3_vlog whose classes the file may name (``--trust-module``)
+    :raises ValueError: naming ``state.pkl`` if it is damaged or names something that is refused
+    """
     path = checkpoint_state_path(run_dir)
     if not has_checkpoint(run_dir):
         raise FileNotFoundError(
             f"{run_dir} has no checkpoint ({path} is missing): only runs started with checkpoints can be resumed."
         )
     try:
-        with open(path, "rb") as f:
-            state = pickle.load(f)
-    except (EOFError, pickle.UnpicklingError, AttributeError, ImportError, IndexError, ValueError, TypeError) as err:
+        state = safe_load_pickle(path, trusted_modules)
+    except RefusedGlobalError as err:
+        raise ValueError(refused_message(str(path), err)) from None
+    except UNREADABLE as err:
         raise ValueError(damaged_checkpoint_message(path, err)) from None
     missing = [key for key in STATE_KEYS if not isinstance(state, dict) or key not in state]
     if missing:
         raise ValueError(damaged_checkpoint_message(path, f"it lacks {missing}"))
-    return dict(state)
+    state = dict(state)
+    if isinstance(state["env"], bytes | bytearray):
+        try:
+            state["env"] = safe_unpickle(bytes(state["env"]), trusted_modules, checkpoint=True)
+        except RefusedGlobalError as err:
+            raise ValueError(refused_message(f"{path} (its training env)", err)) from None
+        except UNREADABLE as err:
+            raise ValueError(damaged_checkpoint_message(path, f"its training env cannot be read: {err}")) from None
+    return state
 
 
 STATE_KEYS = ("rng", "env", "monitor", "monitor_rows", "evaluation", "next_checkpoint", "num_timesteps")
@@ -212,16 +245,43 @@ def damaged_checkpoint_message(path: Path, err: BaseException | str) -> str:
     )
 
 
-def load_checkpoint_model(run_dir: Path, algo_class: type[BaseAlgorithm], env: Any, device: str) -> BaseAlgorithm:
+def load_replay_buffer_safely(model: OffPolicyAlgorithm, path: Path, trusted_modules: Iterable[str] = ()) -> None:
     """
-    The model (and, for an off-policy method, the replay buffer) of a run's checkpoint, on ``env``.
+    SB3's ``model.load_replay_buffer(path)``, reading the pickle without running code from it
+    (:func:`~sb3_vlog.common.safe_load.safe_load_pickle`).
 
+    :param model: the model the buffer goes into
+    :param path: the ``replay_buffer.pkl``
+    :param trusted_modules: modules outside sb3_vlog whose classes the file may name (``--trust-module``)
+    :raises ValueError: naming the file if it is damaged, is not a replay buffer, or names something that is refused
+    """
+    try:
+        buffer = safe_load_pickle(path, trusted_modules)
+    except RefusedGlobalError as err:
+        raise ValueError(refused_message(str(path), err)) from None
+    except UNREADABLE as err:
+        raise ValueError(damaged_checkpoint_message(path, err)) from None
+    if not isinstance(buffer, ReplayBuffer):
+        raise ValueError(damaged_checkpoint_message(path, f"it holds a {type(buffer).__name__}, not a replay buffer"))
+    model.replay_buffer = buffer  # (SB3's HerReplayBuffer, which would need more, is not among the allowed classes)
+    buffer.device = model.device  # the current device, as SB3's load_replay_buffer sets it
+
+
+def load_checkpoint_model(
+    run_dir: Path, algo_class: type[BaseAlgorithm], env: Any, device: str, trusted_modules: Iterable[str] = ()
+) -> BaseAlgorithm:
+    """
+    The model (and, for an off-policy method, the replay buffer) of a run's checkpoint, on ``env``,
+    read without running code from the files.
+
+    :param trusted_modules: modules outside sb3_vlog whose classes the files may name (``--trust-module``)
     :raises ValueError: naming the checkpoint file that cannot be read
     """
+    trusted_modules = tuple(trusted_modules)
     model_path = run_dir / CHECKPOINT_DIR / "model.zip"
     try:
         # the pickled entries are read without running code from the file (sb3_vlog.common.safe_load)
-        custom_objects = safe_custom_objects(model_path)
+        custom_objects = safe_custom_objects(model_path, trusted_modules)
         model = algo_class.load(model_path, env=env, device=device, force_reset=False, custom_objects=custom_objects)
     except (OSError, EOFError, KeyError, ValueError, zipfile.BadZipFile, pickle.UnpicklingError, RuntimeError) as err:
         if isinstance(err, FileNotFoundError) and not model_path.exists():
@@ -231,10 +291,7 @@ def load_checkpoint_model(run_dir: Path, algo_class: type[BaseAlgorithm], env: A
         buffer_path = run_dir / CHECKPOINT_DIR / "replay_buffer.pkl"
         if not buffer_path.is_file():
             raise FileNotFoundError(damaged_checkpoint_message(buffer_path, "it is missing"))
-        try:
-            model.load_replay_buffer(buffer_path)
-        except (EOFError, pickle.UnpicklingError, AttributeError, ImportError, ValueError, TypeError) as err:
-            raise ValueError(damaged_checkpoint_message(buffer_path, err)) from None
+        load_replay_buffer_safely(model, buffer_path, trusted_modules)
     return model
 
 
@@ -265,8 +322,9 @@ def earlier_training_time(run_dir: str | Path | None, checkpoint_state: dict[str
 
 
 def restore_env_state(monitor: Monitor, state: dict[str, Any]) -> None:
-    """Put the checkpointed env (mid-episode) and its Monitor counters back into ``monitor``."""
-    monitor.env = cloudpickle.loads(state["env"])
+    """Put the checkpointed env (mid-episode, unpickled by :func:`load_checkpoint_state`) and its Monitor
+    counters back into ``monitor``."""
+    monitor.env = state["env"]
     for name, value in state["monitor"].items():
         setattr(monitor, name, value)
 

@@ -17,7 +17,7 @@ import os
 import queue as queue_module
 import signal
 import threading
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterable, Iterator, Sequence
 from concurrent.futures import Future, ProcessPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -50,6 +50,7 @@ class RunRequest:
     :param device: torch device
     :param checkpoint_freq: env steps between checkpoints (None: one per evaluation)
     :param resume: continue ``out_dir`` from its checkpoint (the other fields but ``device`` are read from it)
+    :param trusted_modules: with ``resume``: modules outside sb3_vlog whose classes the checkpoint may name
     """
 
     env_id: str
@@ -65,17 +66,30 @@ class RunRequest:
     device: str = "auto"
     checkpoint_freq: int | None = None
     resume: bool = False
+    trusted_modules: tuple[str, ...] = ()
 
     @classmethod
-    def resume_of(cls, run_dir: str | Path, device: str = "auto", steps: int | None = None) -> RunRequest:
+    def resume_of(
+        cls, run_dir: str | Path, device: str = "auto", steps: int | None = None, trusted_modules: Iterable[str] = ()
+    ) -> RunRequest:
         """
         The request that continues the run in ``run_dir`` (what it is comes from its ``config.json``).
 
         :param steps: a new budget in env steps (at least the run's), else the run's
+        :param trusted_modules: modules outside sb3_vlog whose classes the checkpoint may name (``--trust-module``)
         """
         config = read_run_config(run_dir)
         budget = config["steps"] if steps is None else steps
-        return cls(config["env_id"], config["algo"], config["seed"], budget, str(run_dir), device=device, resume=True)
+        return cls(
+            config["env_id"],
+            config["algo"],
+            config["seed"],
+            budget,
+            str(run_dir),
+            device=device,
+            resume=True,
+            trusted_modules=tuple(trusted_modules),
+        )
 
     @property
     def label(self) -> str:
@@ -136,7 +150,12 @@ def _run(
 ) -> ExperimentResult:
     if request.resume:
         return resume_experiment(
-            request.out_dir, device=request.device, callbacks=callbacks, progress_bar=progress_bar, steps=request.steps
+            request.out_dir,
+            device=request.device,
+            callbacks=callbacks,
+            progress_bar=progress_bar,
+            steps=request.steps,
+            trusted_modules=request.trusted_modules,
         )
     return run_experiment(
         request.env_id,

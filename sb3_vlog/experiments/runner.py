@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import json
 import time
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -178,6 +178,7 @@ def run_experiment(
     evaluate: bool = True,
     checkpoint_freq: int | None = None,
     resume: bool = False,
+    trusted_modules: Iterable[str] = (),
 ) -> ExperimentResult:
     """
     Train ``algo`` on ``env_id`` for ``steps`` env steps with the paper's evaluation protocol.
@@ -205,6 +206,8 @@ def run_experiment(
         evaluation interval when ``out_dir`` is given); ``0`` writes none
     :param resume: continue the run in ``out_dir`` from its checkpoint (see
         :func:`~sb3_vlog.experiments.runner.resume_experiment`)
+    :param trusted_modules: with ``resume``: modules outside sb3_vlog whose classes the checkpoint's
+        files may name (``--trust-module``; the files are read without running code from them)
     :return: the run's summary
     """
     start = time.perf_counter()
@@ -236,6 +239,7 @@ def run_experiment(
         evaluate=evaluate,
         checkpoint_freq=checkpoint_freq,
         start=start,
+        trusted_modules=tuple(trusted_modules),
     )
     if out is None:
         return _run_experiment(out=None, resume=False, started=[], **args)
@@ -328,13 +332,14 @@ def _run_experiment(
     resume: bool,
     start: float,
     started: list[bool],
+    trusted_modules: tuple[str, ...],
 ) -> ExperimentResult:
     """The body of :func:`run_experiment` (run directory locked); appends to ``started`` once training begins."""
     hyperparams = dict(hyperparams or {})
     off_policy = issubclass(get_method(algo).algo_class, OffPolicyAlgorithm)
     if off_policy:
         hyperparams.setdefault("buffer_size", steps)  # the paper's replay holds the whole run
-    checkpoint_state = load_checkpoint_state(out) if resume and out is not None else None
+    checkpoint_state = load_checkpoint_state(out, trusted_modules) if resume and out is not None else None
 
     monitor_path = str(out / "monitor.csv") if out is not None else None
     # a resumed run reads its whole checkpoint before it touches a file of the run (monitor.csv is cut after)
@@ -348,7 +353,7 @@ def _run_experiment(
         model = build_model(env_id, algo, train_env, seed, hyperparams, teacher, tb, verbose, device)
     else:
         assert out is not None and monitor_path is not None
-        model = load_checkpoint_model(out, get_method(algo).algo_class, train_env, device)
+        model = load_checkpoint_model(out, get_method(algo).algo_class, train_env, device, trusted_modules)
         restore_env_state(env, checkpoint_state)
         set_rng_state(model, checkpoint_state["rng"])
         truncate_monitor_csv(monitor_path, checkpoint_state["monitor_rows"])
@@ -482,6 +487,7 @@ def resume_experiment(
     device: str = "auto",
     callbacks: Sequence[BaseCallback] = (),
     steps: int | None = None,
+    trusted_modules: Iterable[str] = (),
 ) -> ExperimentResult:
     """
     Continue an interrupted run from its last checkpoint, with the settings in its ``config.json``.
@@ -497,8 +503,13 @@ def resume_experiment(
     :param steps: extend the run's budget to this many env steps (at least its budget; ``config.json``
         is updated once the checkpoint is loaded). The replay buffer keeps the size it was made with
         (the old budget, unless ``buffer_size`` was set), so past it the oldest transitions are replaced
+    :param trusted_modules: modules outside sb3_vlog whose classes the checkpoint's files may name
+        (``--trust-module``, e.g. the module of your own env). The files (``model.zip``'s pickled
+        entries, ``state.pkl`` with the env in it, ``replay_buffer.pkl``) are read without running
+        code from them (:mod:`sb3_vlog.common.safe_load`)
     :raises FileNotFoundError: if the run has no config or no checkpoint
-    :raises ValueError: naming a damaged ``config.json`` or checkpoint file, or a ``steps`` below the budget
+    :raises ValueError: naming a damaged ``config.json`` or checkpoint file, a checkpoint file that names
+        something refused (a class of a module not trusted, a function), or a ``steps`` below the budget
     """
     run_dir = Path(run_dir)
     config = read_run_config(run_dir)
@@ -520,4 +531,5 @@ def resume_experiment(
         checkpoint_freq=config["checkpoint_freq"],
         callbacks=callbacks,
         resume=True,
+        trusted_modules=trusted_modules,
     )

@@ -2,16 +2,24 @@
 
 from __future__ import annotations
 
+import importlib
 import json
 import os
+import pickle
+import re
 import signal
 import subprocess
 import sys
 import textwrap
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
+import cloudpickle
+import gymnasium as gym
 import pytest
 
+from sb3_vlog import VLOGDQN
 from sb3_vlog.commands import main
 from sb3_vlog.commands.errors import TRACEBACK_ENV
 from sb3_vlog.experiments import run_experiment
@@ -177,3 +185,83 @@ def test_a_run_that_fails_while_starting_removes_what_it_made(tmp_path: Path) ->
     with pytest.raises(MemoryError):
         run_experiment(TOY, "vlog", steps=60, out_dir=keep, hyperparams=dict(buffer_size=10**13))
     assert sorted(p.name for p in keep.iterdir()) == ["notes.txt"]  # only what the run made is removed
+
+
+class _Payload:
+    """Pickles as ``os.system("touch MARKER")``: what a crafted checkpoint file can hold."""
+
+    def __init__(self, marker: Path) -> None:
+        self.marker = marker
+
+    def __reduce__(self) -> tuple[object, tuple[str]]:
+        return os.system, (f"touch {self.marker}",)
+
+
+def _rewrite(path: Path, change: Callable[[Any], Any]) -> None:
+    with open(path, "rb") as f:
+        content = pickle.load(f)
+    with open(path, "wb") as f:
+        pickle.dump(change(content), f)
+
+
+def _with_env(state: dict[str, Any], env_bytes: bytes) -> dict[str, Any]:
+    return {**state, "env": env_bytes}
+
+
+@pytest.mark.parametrize("target", ["state.pkl", "its training env", "replay_buffer.pkl"])
+def test_resume_refuses_a_crafted_checkpoint_file_and_runs_none_of_its_code(
+    target: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    run, marker = tmp_path / "run", tmp_path / "ran"
+    files = _interrupted_run(run, capsys)
+    state, buffer = run / CHECKPOINT_DIR / "state.pkl", run / CHECKPOINT_DIR / "replay_buffer.pkl"
+    if target == "state.pkl":
+        _rewrite(state, lambda content: {**content, "evaluation": _Payload(marker)})
+    elif target == "its training env":
+        _rewrite(state, lambda content: _with_env(content, pickle.dumps(_Payload(marker))))
+    else:
+        _rewrite(buffer, lambda content: setattr(content, "extra", _Payload(marker)) or content)
+    files.update({str(p.relative_to(run)): p.read_bytes() for p in (state, buffer)})
+    named = f"{buffer if target == 'replay_buffer.pkl' else state}{' (its training env)' if target.startswith('its') else ''}"
+    system = f"{os.system.__module__}.system"
+    assert main(["train", "--resume", str(run), "--no-progress"]) == 2
+    errors = _errors(capsys)
+    assert len(errors) == 1 and f"{named} names {system}, which is not a class" in errors[0], errors
+    assert "--trust-module" in errors[0]
+    assert not marker.exists() and _unchanged(run, files)  # monitor.csv was not cut
+    with pytest.raises(ValueError, match=re.escape(f"{named} names {system}")):
+        resume_experiment(run)
+    assert not marker.exists() and _unchanged(run, files)
+    if target == "replay_buffer.pkl":  # the Python API keeps SB3's behaviour: it runs the file's code
+        model = VLOGDQN("MultiInputPolicy", gym.make(TOY), policy_kwargs=dict(hidden_size=16))
+        model.load_replay_buffer(buffer)
+        assert marker.exists()
+
+
+def test_resume_loads_an_env_of_another_module_only_when_trusted(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    run = tmp_path / "run"
+    files = _interrupted_run(run, capsys)
+    module = f"my_envs_{tmp_path.name.replace('-', '_')}"
+    (tmp_path / f"{module}.py").write_text(
+        "from sb3_vlog.envs.toy import OracleHintBandit\n\n\nclass MyBandit(OracleHintBandit):\n    pass\n"
+    )
+    monkeypatch.syspath_prepend(str(tmp_path))
+    my_bandit = importlib.import_module(module).MyBandit
+
+    def as_mine(state: dict[str, Any]) -> dict[str, Any]:
+        env = pickle.loads(state["env"])
+        env.unwrapped.__class__ = my_bandit  # the checkpoint of a run on the user's own env
+        return _with_env(state, cloudpickle.dumps(env))
+
+    _rewrite(run / CHECKPOINT_DIR / "state.pkl", as_mine)
+    monkeypatch.delitem(sys.modules, module)
+    files[f"{CHECKPOINT_DIR}/state.pkl"] = (run / CHECKPOINT_DIR / "state.pkl").read_bytes()
+    assert main(["train", "--resume", str(run), "--no-progress"]) == 2
+    errors = _errors(capsys)
+    expected = f"{run / CHECKPOINT_DIR / 'state.pkl'} (its training env) names {module}.MyBandit"
+    assert len(errors) == 1 and expected in errors[0] and f"--trust-module {module}" in errors[0], errors
+    assert module not in sys.modules and _unchanged(run, files)  # refused before it is imported
+    assert main(["train", "--resume", str(run), "--no-progress", "--trust-module", module]) == 0
+    assert json.loads((run / "result.json").read_text())["timesteps"] == [100, 200, 300]

@@ -15,7 +15,7 @@ from __future__ import annotations
 import contextlib
 import json
 import time
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -179,6 +179,7 @@ def run_experiment(
     evaluate: bool = True,
     checkpoint_freq: int | None = None,
     resume: bool = False,
+    trusted_modules: Iterable[str] = (),
 ) -> ExperimentResult:
     """
     Train ``algo`` on ``env_id`` for ``steps`` env steps with the paper's evaluation protocol.
@@ -206,6 +207,8 @@ def run_experiment(
         evaluation interval when ``out_dir`` is given); ``0`` writes none
     :param resume: continue the run in ``out_dir`` from its checkpoint (see
         :func:`~sb3_vlog.experiments.runner.resume_experiment`)
+    :param trusted_modules: with ``resume``: modules outside sb3_vlog whose classes the checkpoint's
+        files may name (``--trust-module``; the files are read without running code from them)
     :return: the run's summary
     """
     start = time.perf_counter()
@@ -228,6 +231,7 @@ def run_experiment(
             checkpoint_freq,
             resume,
             start,
+            tuple(trusted_modules),
         )
         run.continue_files()
         started.append(True)
@@ -397,6 +401,7 @@ def _prepare_run(
     checkpoint_freq: int,
     resume: bool,
     start: float,
+    trusted_modules: tuple[str, ...] = (),
 ) -> _Run:
     """
     Everything of :func:`run_experiment` before ``learn`` (arguments checked by :func:`_check_run`,
@@ -407,7 +412,7 @@ def _prepare_run(
     off_policy = issubclass(get_method(algo).algo_class, OffPolicyAlgorithm)
     if off_policy:
         hyperparams.setdefault("buffer_size", steps)  # the paper's replay holds the whole run
-    checkpoint_state = load_checkpoint_state(out) if resume and out is not None else None
+    checkpoint_state = load_checkpoint_state(out, trusted_modules) if resume and out is not None else None
 
     monitor_path = str(out / "monitor.csv") if out is not None else None
     # a resumed run reads its whole checkpoint before it touches a file of the run (monitor.csv is cut after)
@@ -422,7 +427,7 @@ def _prepare_run(
         model = build_model(env_id, algo, train_env, seed, hyperparams, teacher, tb, verbose, device)
     else:
         assert out is not None
-        model = load_checkpoint_model(out, get_method(algo).algo_class, train_env, device)
+        model = load_checkpoint_model(out, get_method(algo).algo_class, train_env, device, trusted_modules)
         restore_env_state(env, checkpoint_state)
         set_rng_state(model, checkpoint_state["rng"])
         config = read_run_config(out)
@@ -552,6 +557,7 @@ def run_seed_batch(
     evaluate: bool = True,
     checkpoint_freq: int | None = None,
     resume: bool = False,
+    trusted_modules: Iterable[str] = (),
 ) -> list[ExperimentResult]:
     """
     Train ``algo`` on ``env_id`` for each of ``seeds`` in one process, as one
@@ -571,6 +577,8 @@ def run_seed_batch(
     :param out_dirs: one run directory per seed
     :param callbacks: more callbacks, one sequence per seed (e.g. progress reports)
     :param resume: continue the K runs from their checkpoints
+    :param trusted_modules: with ``resume``: modules outside sb3_vlog whose classes the checkpoints
+        may name (see :func:`resume_experiment`)
     :return: one summary per seed, in order
     :raises ValueError: for a method or settings the seed batch cannot run (one line: why), or
         ``out_dirs`` that do not match ``seeds``
@@ -617,6 +625,7 @@ def run_seed_batch(
                 every,
                 resume,
                 start,
+                tuple(trusted_modules),
             )
             streams.capture(k)  # seed k's random streams go on from here, as in its own run
             runs.append(run)
@@ -650,6 +659,7 @@ def resume_seed_batch(
     device: str = "auto",
     callbacks: Sequence[Sequence[BaseCallback]] = (),
     steps: int | None = None,
+    trusted_modules: Iterable[str] = (),
 ) -> list[ExperimentResult]:
     """
     Continue interrupted runs as one seed batch (:func:`run_seed_batch` with ``resume=True``), with
@@ -657,6 +667,8 @@ def resume_seed_batch(
     agree but for the seed.
 
     :param steps: extend the runs' budget to this many env steps (see :func:`resume_experiment`)
+    :param trusted_modules: modules outside sb3_vlog whose classes the checkpoints may name (see
+        :func:`resume_experiment`)
     :raises FileNotFoundError: if a run has no config or no checkpoint
     :raises ValueError: naming a damaged file, if the runs' settings differ (resume them separately,
         or in matching groups), or for a ``steps`` below the budget
@@ -687,6 +699,7 @@ def resume_seed_batch(
         callbacks=callbacks,
         checkpoint_freq=first["checkpoint_freq"],
         resume=True,
+        trusted_modules=trusted_modules,
     )
 
 
@@ -733,6 +746,7 @@ def resume_experiment(
     device: str = "auto",
     callbacks: Sequence[BaseCallback] = (),
     steps: int | None = None,
+    trusted_modules: Iterable[str] = (),
 ) -> ExperimentResult:
     """
     Continue an interrupted run from its last checkpoint, with the settings in its ``config.json``.
@@ -748,8 +762,13 @@ def resume_experiment(
     :param steps: extend the run's budget to this many env steps (at least its budget; ``config.json``
         is updated once the checkpoint is loaded). The replay buffer keeps the size it was made with
         (the old budget, unless ``buffer_size`` was set), so past it the oldest transitions are replaced
+    :param trusted_modules: modules outside sb3_vlog whose classes the checkpoint's files may name
+        (``--trust-module``, e.g. the module of your own env). The files (``model.zip``'s pickled
+        entries, ``state.pkl`` with the env in it, ``replay_buffer.pkl``) are read without running
+        code from them (:mod:`sb3_vlog.common.safe_load`)
     :raises FileNotFoundError: if the run has no config or no checkpoint
-    :raises ValueError: naming a damaged ``config.json`` or checkpoint file, or a ``steps`` below the budget
+    :raises ValueError: naming a damaged ``config.json`` or checkpoint file, a checkpoint file that names
+        something refused (a class of a module not trusted, a function), or a ``steps`` below the budget
     """
     run_dir = Path(run_dir)
     config = read_run_config(run_dir)
@@ -771,4 +790,5 @@ def resume_experiment(
         checkpoint_freq=config["checkpoint_freq"],
         callbacks=callbacks,
         resume=True,
+        trusted_modules=trusted_modules,
     )

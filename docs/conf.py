@@ -56,6 +56,10 @@ nitpick_ignore = [
     ("py:class", "optuna.storages._heartbeat.BaseHeartbeat"),
     # SB3 documents no replay-buffer classes
     ("py:class", "stable_baselines3.common.buffers.DictReplayBuffer"),
+    # the bases of the restricted unpickler: the stdlib's C classes, absent from the local Python inventory
+    ("py:class", "_pickle.UnpicklingError"),
+    ("py:class", "_pickle.Unpickler"),
+    ("py:class", "pickle.Unpickler"),
 ]
 suppress_warnings = ["myst.header"]
 # keep "--" as written (option names in the CLI reference come as plain text): quotes and ellipses only

@@ -110,7 +110,7 @@ CHECKPOINT_GLOBALS = frozenset(
     }
 )
 """Single names a run's checkpoint may name besides those of a model (the env's spec, torch's device and
-tensor rebuilder; torch's dtypes are allowed too, see :meth:`SafeUnpickler.find_class`)."""
+tensor rebuilder; torch's dtypes are allowed too, see ``SafeUnpickler.find_class``)."""
 
 
 def _storage_from_bytes(raw: bytes) -> Any:

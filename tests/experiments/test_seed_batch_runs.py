@@ -2,40 +2,24 @@
 
 from __future__ import annotations
 
-import csv
 import json
 from pathlib import Path
 
 import numpy as np
 import pytest
 import torch as th
-from stable_baselines3.common.callbacks import BaseCallback
 
 from sb3_vlog import VLOGDQN, BaselineDQN
 from sb3_vlog.experiments.checkpoint import CHECKPOINT_DIR, load_checkpoint_state
 from sb3_vlog.experiments.run_lock import RUN_LOCK_FILE, RunLock, RunLockedError
 from sb3_vlog.experiments.runner import RUN_FILES, resume_seed_batch, run_seed_batch
 
+from .test_evaluation import StopAt, monitor_rows
+
 MAZE = "sb3_vlog/Maze-v0"
 SHORT_MAZE = {"max_episode_steps": 60}
 SMALL = {"learning_starts": 200, "policy_kwargs": {"hidden_size": 32}, "target_update_interval": 200}
 CLASSES = {"vlog": VLOGDQN, "baseline": BaselineDQN}
-
-
-class StopAt(BaseCallback):
-    """Stops training at an env step, as a killed process would (mid-rollout)."""
-
-    def __init__(self, at: int) -> None:
-        super().__init__()
-        self.at = at
-
-    def _on_step(self) -> bool:
-        return self.num_timesteps < self.at
-
-
-def monitor_rows(run_dir: Path) -> list[list[str]]:
-    with open(run_dir / "monitor.csv") as f:
-        return [row[:2] for row in csv.reader(f)][2:]  # reward and length; the wall-clock column differs
 
 
 @pytest.mark.parametrize("algo", ["vlog", "baseline"])

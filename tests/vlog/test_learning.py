@@ -19,8 +19,9 @@ def success_rate(model: VLOGDQN, n: int = 400) -> float:
     return hits / n
 
 
-def train(posterior_input: str, seed: int, precision: str = "fp32") -> VLOGDQN:
-    model = VLOGDQN(
+def make_model(seed: int, posterior_input: str = "oracle", precision: str = "fp32") -> VLOGDQN:
+    """The bandit's learning settings, untrained."""
+    return VLOGDQN(
         "MultiInputPolicy",
         OracleHintBandit(),
         learning_starts=200,
@@ -31,7 +32,10 @@ def train(posterior_input: str, seed: int, precision: str = "fp32") -> VLOGDQN:
         policy_kwargs=dict(hidden_size=64, posterior_input=posterior_input),
         precision=precision,
     )
-    return model.learn(BUDGET)
+
+
+def train(posterior_input: str, seed: int, precision: str = "fp32") -> VLOGDQN:
+    return make_model(seed, posterior_input, precision).learn(BUDGET)
 
 
 @pytest.mark.slow

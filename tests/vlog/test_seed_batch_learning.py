@@ -3,35 +3,20 @@
 import numpy as np
 import pytest
 
-from sb3_vlog import VLOGDQN
 from sb3_vlog.common.seed_batch import SeedBatch, SeedStreams
-from sb3_vlog.envs.toy import OracleHintBandit
 
-from .test_learning import BUDGET, THRESHOLD, success_rate
+from .test_learning import BUDGET, THRESHOLD, make_model, success_rate
 
 SEEDS = [0, 1, 2, 3]
 
 
-def make(seed: int) -> VLOGDQN:
-    return VLOGDQN(
-        "MultiInputPolicy",
-        OracleHintBandit(),
-        learning_starts=200,
-        train_freq=1,
-        learning_rate=1e-3,
-        batch_size=64,
-        seed=seed,
-        policy_kwargs=dict(hidden_size=64),
-    )
-
-
 @pytest.mark.slow
 def test_a_seed_batch_learns_the_hint_bandit_as_separate_runs() -> None:
-    separate = np.array([success_rate(make(seed).learn(BUDGET)) for seed in SEEDS])
+    separate = np.array([success_rate(make_model(seed).learn(BUDGET)) for seed in SEEDS])
     streams = SeedStreams(len(SEEDS))
     models = []
     for k, seed in enumerate(SEEDS):
-        models.append(make(seed))
+        models.append(make_model(seed))
         streams.capture(k)
     SeedBatch(models, streams).learn(BUDGET)
     batched = np.array([success_rate(model) for model in models])

@@ -25,6 +25,7 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import textwrap
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -35,7 +36,30 @@ from sb3_vlog.commands.parsing import CommandParser, add_jobs, add_seeds, add_th
 from sb3_vlog.common.settings import parse_assignments
 from sb3_vlog.experiments.checkpoint import has_checkpoint
 from sb3_vlog.experiments.parallel import RunRequest, run_many
-from sb3_vlog.experiments.plotting import find_runs, plot_learning_curves, plot_maze_pca, plot_train_stats
+from sb3_vlog.experiments.plotting import (
+    RunCurve,
+    find_runs,
+    group_colors,
+    method_label,
+    plot_learning_curves,
+    plot_maze_latent_map,
+    plot_maze_pca,
+    plot_success_panels,
+    plot_train_stats,
+)
+from sb3_vlog.experiments.summary import (
+    SOLVED_LEVEL,
+    SummaryTable,
+    check_one_run_per_seed,
+    columns_legend,
+    first_success,
+    format_steps,
+    format_summary,
+    paired_tests,
+    relapse_counts,
+    summary_table,
+    write_summary_csv,
+)
 from sb3_vlog.registry import get_method
 
 MAZE_ID = "sb3_vlog/Maze-v0"
@@ -43,6 +67,15 @@ MAZE_ID = "sb3_vlog/Maze-v0"
 ON_POLICY_SETTINGS = {"gamma": 0.995}
 """The on-policy methods' settings: SB3's PPO defaults (rollouts of 2,048 steps, 10 epochs of
 minibatches of 64, lr 3e-4) with the paper's maze discount, that of the DQN methods."""
+
+
+MAIN_METHODS: tuple[str, ...] = ("vlog", "vlog-no-oracle", "baseline")
+"""The methods of the main figure and table (Fig. 2B and the VLOG-no-oracle ablation), in their order;
+the other methods below ``--out`` (AsymmetricPPO, ...) are drawn with the ``--variants``."""
+
+SMOOTHING = 5
+"""The evaluations the figures' moving average and the tables' final success span (the paper does not
+say how it smoothed Fig. 2B): 5, or 100,000 env steps at the paper's evaluation interval for 4M steps."""
 
 
 def episode_lengths(run_dir: Path) -> list[int]:
@@ -69,67 +102,127 @@ def goal_rate_by_window(run_dir: Path, max_episode_steps: int, window: int) -> l
     return [tuple(counts.get(i, [0, 0])) for i in range(max(counts) + 1)] if counts else []  # type: ignore[misc]
 
 
-def mean_sem(values: list[float]) -> str:
-    """``mean ± SEM`` over seeds (SEM 0 for one seed)."""
-    arr = np.asarray(values, dtype=float)
-    sem = arr.std(ddof=1) / np.sqrt(len(arr)) if len(arr) > 1 else 0.0
-    return f"{arr.mean():.2f} ± {sem:.2f}"
+def first_solved(timesteps: np.ndarray, rates: np.ndarray, level: float = SOLVED_LEVEL) -> str:
+    """The env steps of the first evaluation whose success rate reaches ``level`` (``-`` if none), as ``760k``."""
+    first = first_success(rates, level)
+    return "-" if first is None else format_steps(int(timesteps[first]))
 
 
-def first_solved(timesteps: np.ndarray, rates: np.ndarray, level: float = 0.9) -> str:
-    """The first evaluation step whose success rate reaches ``level`` (``-`` if none)."""
-    hits = np.flatnonzero(rates >= level)
-    return f"{int(timesteps[hits[0]]):,}" if hits.size else "-"
-
-
-def relapses(rates: np.ndarray, level: float = 0.9) -> str:
+def relapses(rates: np.ndarray, level: float = SOLVED_LEVEL) -> str:
     """After the first evaluation whose success rate reaches ``level``: how many of the later ones fall
     below it, as ``below/later`` (``-`` if none reached it). A policy that solved the maze and lost it."""
-    hits = np.flatnonzero(rates >= level)
-    if not hits.size:
-        return "-"
-    later = rates[hits[0] + 1 :]
-    return f"{int((later < level).sum())}/{later.size}"
+    counts = relapse_counts(rates, level)
+    return "-" if counts is None else f"{counts[0]}/{counts[1]}"
 
 
-def print_per_seed(by_algo: dict[str, list], width: int, cell: Callable[[np.ndarray, np.ndarray], str]) -> None:
+def seed_cells(run: RunCurve, cell: Callable[[np.ndarray, np.ndarray], str]) -> str:
     """
-    One line per method: ``cell(timesteps, success rates)`` of each seed, as
-    ``greedy (epsilon-greedy) [deterministic greedy]``; the last is shown only where it is another
-    policy than the greedy one (VLOG sampling its latent when greedy: the prior mean's greedy policy).
+    ``cell(timesteps, success rates)`` of one run as ``greedy (epsilon-greedy) [deterministic greedy]``;
+    the last only where it is another policy than the greedy one (VLOG sampling its latent when
+    greedy: the prior mean's greedy policy).
     """
-    for algo, algo_runs in sorted(by_algo.items()):
-        cells = []
-        for run in sorted(algo_runs, key=lambda r: r.seed):
-            greedy = cell(run.timesteps, run.success_rates) if run.success_rates is not None else "-"
-            eps = cell(run.timesteps, run.eps_success_rates) if run.eps_success_rates is not None else "-"
-            text = f"seed {run.seed}: {greedy} ({eps})"
-            if run.greedy_samples_latent:
-                rates = run.deterministic_success_rates
-                text += f" [{cell(run.timesteps, rates) if rates is not None else 'not evaluated'}]"
-            cells.append(text)
-        print(f"  {algo:<{width}}" + "; ".join(cells))
+    greedy = cell(run.timesteps, run.success_rates) if run.success_rates is not None else "-"
+    eps = cell(run.timesteps, run.eps_success_rates) if run.eps_success_rates is not None else "-"
+    text = f"{greedy} ({eps})"
+    if run.greedy_samples_latent:
+        rates = run.deterministic_success_rates
+        text += f" [{cell(run.timesteps, rates) if rates is not None else 'not evaluated'}]"
+    return text
 
 
-def report(out: Path, max_episode_steps: int, label_by: str = "algo") -> None:
-    """Print the table of every maze run below ``out`` and write the figures there (groups: see ``find_runs``)."""
-    runs = [r for r in find_runs([out], label_by=label_by) if r.env_id == MAZE_ID]
-    by_algo: dict[str, list] = {}
-    for run in runs:
-        by_algo.setdefault(run.name, []).append(run)
-    w = max(16, *(len(name) + 2 for name in by_algo))
-    print(f"\nmaze runs below {out} (success rate of 10 greedy / 10 epsilon-greedy evaluation episodes):")
-    header = (
-        f"{'method':<{w}}{'seeds':>6}{'env steps reached':>20}{'final greedy':>15}{'final eps-greedy':>18}"
-        f"{'mean greedy':>14}{'goal reached in training':>27}{'wall h/run':>12}"
+def print_per_seed(groups: dict[str, list[RunCurve]], max_episode_steps: int) -> None:
+    """Per run, to its end: when it first solved the maze and how often it lost it, per policy, and
+    its training episodes that reached the goal per 100,000 env steps."""
+    width = max(16, *(len(label) + 2 for label in groups))
+    print(
+        f"\nper seed, each run to its end: the first evaluation with success >= {SOLVED_LEVEL}, and the later evaluations "
+        f"below {SOLVED_LEVEL} / later evaluations, greedy (epsilon-greedy) [prior-mean greedy]:"
     )
-    print(header)
-    for algo, algo_runs in sorted(by_algo.items()):
-        finals = [float(r.success_rates[-1]) for r in algo_runs if r.success_rates is not None]
-        eps = [float(r.eps_success_rates[-1]) for r in algo_runs if r.eps_success_rates is not None]
-        means = [float(np.mean(r.success_rates)) for r in algo_runs if r.success_rates is not None]
+    for label, runs in groups.items():
+        for run in runs:
+            lost = seed_cells(run, lambda _, rates: relapses(rates))
+            print(f"  {label:<{width}}seed {run.seed}: {seed_cells(run, first_solved)}; {lost}")
+    window = 100_000
+    print(f"training episodes that reached the goal per {window:,} env steps (reached/ended):")
+    for label, runs in groups.items():
+        for run in runs:
+            windows = goal_rate_by_window(run.run_dir, max_episode_steps, window)
+            print(f"  {label:<{width}}seed {run.seed}: " + " ".join(f"{g}/{n}" for g, n in windows))
+
+
+def below(path: Path, roots: list[Path]) -> bool:
+    """Whether ``path`` lies below one of ``roots``."""
+    resolved = path.resolve()
+    return any(resolved.is_relative_to(root.resolve()) for root in roots)
+
+
+def maze_groups(
+    out: Path, label_by: str = "algo", variants: list[Path] | None = None
+) -> tuple[dict[str, list[RunCurve]], dict[str, list[RunCurve]]]:
+    """
+    The maze runs of the report, as groups of one run per seed, each run labelled by its group.
+
+    :param out: the main runs: grouped by method (``label_by="algo"``), the :data:`MAIN_METHODS` the
+        main groups, named as the paper names them (``VLOG``, ...), the other methods variants; or
+        (``label_by="dir"``) grouped by their directory below ``out``, every group a main group
+    :param variants: more directories of runs, each method in each a variant group named
+        ``"<method> (<directory name>)"``; their runs are left out of ``out``'s if they lie below it
+    :return: the main groups (in :data:`MAIN_METHODS` order) and the variant groups
+    """
+    variants = list(variants or [])
+    main: dict[str, list[RunCurve]] = {}
+    others: dict[str, list[RunCurve]] = {}
+    order = {algo: i for i, algo in enumerate(MAIN_METHODS)}
+    found = sorted(
+        (r for r in find_runs([out], label_by=label_by) if r.env_id == MAZE_ID and not below(r.run_dir, variants)),
+        key=lambda r: (order.get(r.algo, len(order)), r.name, r.seed),
+    )
+    for run in found:
+        if label_by == "dir":
+            main.setdefault(run.name, []).append(run)
+            continue
+        run.label = method_label(run.algo)
+        (main if run.algo in order else others).setdefault(run.label, []).append(run)
+    for root in variants:
+        for run in sorted(find_runs([root]), key=lambda r: (r.algo, r.seed)):
+            if run.env_id == MAZE_ID:
+                run.label = f"{method_label(run.algo)} ({root.name})"
+                others.setdefault(run.label, []).append(run)
+    if not main and not others:
+        raise ValueError(f"no maze ({MAZE_ID}) runs below {out}" + "".join(f" or {v}" for v in variants) + ".")
+    check_one_run_per_seed(main)
+    check_one_run_per_seed(others)
+    clash = set(main) & set(others)
+    if clash:
+        raise ValueError(
+            f"groups {sorted(clash)} are both main runs and variants: give the variants directories of other names."
+        )
+    return main, others
+
+
+def reference_group(main: dict[str, list[RunCurve]], others: dict[str, list[RunCurve]], reference: str | None) -> str | None:
+    """
+    The group the others are tested against: ``reference``, else the one main group of VLOG runs
+    (None if there is not exactly one).
+
+    :raises ValueError: if ``reference`` names no group
+    """
+    if reference is not None:
+        if reference not in main and reference not in others:
+            raise ValueError(f"--reference {reference!r} is no group of the report; the groups: {sorted({**main, **others})}.")
+        return reference
+    vlog = [label for label, runs in main.items() if all(r.algo == "vlog" for r in runs)]
+    return vlog[0] if len(vlog) == 1 else None
+
+
+def print_runs_table(groups: dict[str, list[RunCurve]], max_episode_steps: int) -> None:
+    """Per group: seeds, env steps trained (monitor.csv), training episodes that reached the goal, wall hours."""
+    width = max(16, *(len(label) + 2 for label in groups))
+    header = "training episodes that reached the goal"
+    print(f"{'method':<{width}}{'seeds':>6}{'env steps trained':>22}{header:>42}{'wall h/run':>12}")
+    for label, runs in groups.items():
         reached, episodes, steps, walls = 0, 0, [], []
-        for run in algo_runs:
+        for run in runs:
             goal, n, s = training_episodes(run.run_dir, max_episode_steps)
             reached, episodes = reached + goal, episodes + n
             steps.append(s)
@@ -137,32 +230,113 @@ def report(out: Path, max_episode_steps: int, label_by: str = "algo") -> None:
             if result.is_file():
                 walls.append(json.loads(result.read_text())["wall_time_s"] / 3600)
         wall = f"{np.mean(walls):.2f}" if walls else "running"
-        print(
-            f"{algo:<{w}}{len(algo_runs):>6}{f'{min(steps):,}-{max(steps):,}':>20}{mean_sem(finals):>15}"
-            f"{mean_sem(eps):>18}{mean_sem(means):>14}{f'{reached}/{episodes}':>27}{wall:>12}"
-        )
-    print(
-        "(greedy: a VLOG run sampling its latent acts on a prior sample also when greedy, the authors' protocol; "
-        "[...]: its deterministic greedy policy, the prior mean, for comparison with another method's greedy argmax)"
-    )
-    print("per seed: first evaluation with greedy success >= 0.9 (epsilon-greedy) [prior-mean greedy]:")
-    print_per_seed(by_algo, w, first_solved)
-    print("per seed: after that, greedy (epsilon-greedy) [prior-mean greedy] evaluations below 0.9 / evaluations:")
-    print_per_seed(by_algo, w, lambda _, rates: relapses(rates))
-    window = 100_000
-    print(f"training episodes that reached the goal per {window:,} env steps (reached/ended):")
-    for run in sorted(runs, key=lambda r: (r.name, r.seed)):
-        windows = goal_rate_by_window(run.run_dir, max_episode_steps, window)
-        print(f"  {run.name:<{w}}seed {run.seed}: " + " ".join(f"{g}/{n}" for g, n in windows))
-    has_model = any(run.model_path is not None for run in runs)
-    if not has_model:
-        print("no run has a checkpoint or a saved model yet: the latent PCA is left out")
-    written = [
-        *plot_learning_curves(runs, out, metric="success"),
-        *plot_learning_curves(runs, out, metric="eps_success"),
-        *(plot_maze_pca(runs, out) if has_model else []),
-        *plot_train_stats(runs, out),
-    ]
+        trained = f"{min(steps):,}-{max(steps):,}"
+        print(f"{label:<{width}}{len(runs):>6}{trained:>22}{f'{reached}/{episodes}':>42}{wall:>12}")
+
+
+def table_sets(
+    main: dict[str, list[RunCurve]], others: dict[str, list[RunCurve]], reference: str | None
+) -> dict[str, dict[str, list[RunCurve]]]:
+    """
+    The groups of each table: the main methods, then each variant beside the reference group (so
+    that each table's horizon is that of the runs it compares, not of the shortest variant's).
+    """
+    sets = {"main methods": main} if main else {}
+    beside = {reference: main[reference]} if reference in main else {}
+    for label, runs in others.items():
+        sets[f"variant {label}"] = {**beside, label: runs}
+    return sets
+
+
+def report_tables(
+    sets: dict[str, dict[str, list[RunCurve]]], reference: str | None, out: Path, smooth: int
+) -> dict[str, SummaryTable]:
+    """Print the summary table of each set with its paired tests against ``reference``, and write them
+    all to ``maze_tables.md`` and ``maze_tables.csv`` (the figures per seed) in ``out``."""
+    tables, sections = {}, []
+    legend = columns_legend(SOLVED_LEVEL, smooth)
+    print("\n" + textwrap.fill(f"The tables below: success of {EVAL_NOTE}. {legend}", 120))
+    for name, groups in sets.items():
+        table = tables[name] = summary_table(groups, window=smooth)
+        tests = paired_tests(table, reference) if reference in groups else []
+        print(f"\n== {name}: {', '.join(groups)} ==")
+        print(format_summary(table, tests))
+        if reference not in groups:
+            print("no paired tests: no reference group to test against (give --reference GROUP)")
+        elif not tests:
+            print(f"no paired tests: no other group to test {reference} against")
+        sections.append(f"## {name}\n\n{format_summary(table, tests, markdown=True)}\n")
+    markdown = out / "maze_tables.md"
+    markdown.write_text(f"# Maze runs\n\nSuccess of {EVAL_NOTE}. {legend}\n\n" + "\n".join(sections))
+    for path in (markdown, write_summary_csv(tables, out / "maze_tables.csv")):
+        print(f"wrote {path}")
+    return tables
+
+
+EVAL_NOTE = "the evaluation episodes (10 each at the paper's settings) of every evaluation"
+"""What a success rate of the tables is."""
+
+MEDIAN_NOTE = "Each row: the group's seed of the median mean epsilon-greedy success over training (the lower of two)."
+"""How the latent figures choose a group's run, as their captions say it."""
+
+
+def median_runs(table: SummaryTable, groups: dict[str, list[RunCurve]]) -> list[RunCurve]:
+    """
+    Per group with a model (the Oracle method left out: it acts on the oracle), its run of the
+    median mean epsilon-greedy success over training (:meth:`PolicyRow.median_seed`, among its
+    seeds with a model): the runs the latent figures draw.
+    """
+    rows = {row.group: row for row in table.blocks[0].rows}
+    chosen = []
+    for label, runs in groups.items():
+        with_model = {r.seed: r for r in runs if r.model_path is not None and r.algo != "oracle"}
+        if label in rows and with_model:
+            chosen.append(with_model[rows[label].median_seed("mean_success", among=set(with_model))])
+    return chosen
+
+
+def report(
+    out: Path,
+    max_episode_steps: int,
+    label_by: str = "algo",
+    variants: list[Path] | None = None,
+    reference: str | None = None,
+    smooth: int = SMOOTHING,
+) -> None:
+    """
+    Print the tables of every maze run below ``out`` (and ``variants``) and write the figures and
+    tables there (groups: :func:`maze_groups`; tests against :func:`reference_group`).
+    """
+    main, others = maze_groups(out, label_by, variants)
+    ref = reference_group(main, others, reference)
+    groups = {**main, **others}
+    print(f"\nmaze runs below {out}" + "".join(f", {v}" for v in variants or []) + ":")
+    print_runs_table(groups, max_episode_steps)
+    sets = table_sets(main, others, ref)
+    tables = report_tables(sets, ref, out, smooth)
+    print_per_seed(groups, max_episode_steps)
+    runs = [run for group in groups.values() for run in group]
+    written = [*plot_learning_curves(runs, out, metric="success"), *plot_learning_curves(runs, out, metric="eps_success")]
+    picked: dict[str, RunCurve] = {}  # a group's run for the latent figures (the reference's from the main table)
+    for name, set_groups in sets.items():
+        for run in median_runs(tables[name], set_groups):
+            picked.setdefault(run.name, run)
+    # the figures: the main methods, and every variant beside the reference
+    figures = {"main_methods": main, "variants": {**({ref: main[ref]} if ref in main else {}), **others} if others else {}}
+    colors = group_colors(groups)
+    for name, figure_groups in figures.items():
+        if not figure_groups:
+            continue
+        title = f"maze, {name.replace('_', ' ')}: success rate"
+        written.append(plot_success_panels(figure_groups, out / f"maze_success_{name}.png", smooth, colors, title))
+        rows = [picked[label] for label in figure_groups if label in picked]
+        if rows:
+            written.append(plot_maze_latent_map(rows, out / f"maze_latent_map_{name}.png", MEDIAN_NOTE))
+    if picked:
+        written += plot_maze_pca(list(picked.values()), out)
+    else:
+        print("no run has a checkpoint or a saved model yet: the latent PCA and map are left out")
+    written += plot_train_stats(runs, out)
     for path in written:
         print(f"wrote {path}")
 
@@ -202,7 +376,29 @@ def build_parser() -> argparse.ArgumentParser:
         "--label-by",
         choices=("algo", "dir"),
         default="algo",
-        help="--report groups runs by method, or by their parent directory below --out (variants of one method)",
+        help="--report groups the runs below --out by method (vlog, vlog-no-oracle and baseline the main figure "
+        "and table, the other methods variants), or by their parent directory below --out, every one a main group",
+    )
+    parser.add_argument(
+        "--variants",
+        nargs="+",
+        default=[],
+        metavar="DIR",
+        help="--report: more directories of runs, each method in each a variant group, '<method> (<DIR's name>)', "
+        "drawn and tabled beside the reference in their own figure and table",
+    )
+    parser.add_argument(
+        "--reference",
+        default=None,
+        metavar="GROUP",
+        help="--report: the group every other is tested against by seed (default: VLOG, the one group of vlog runs)",
+    )
+    parser.add_argument(
+        "--smooth",
+        type=positive_int,
+        default=SMOOTHING,
+        metavar="K",
+        help="--report: the figures' moving average over K evaluations, and the tables' final success over the last K",
     )
     return parser
 
@@ -212,7 +408,8 @@ def main() -> None:
     out = Path(args.out)
     started = time.perf_counter()
     if args.report:
-        report(out, args.max_episode_steps, args.label_by)
+        variants = [Path(v) for v in args.variants]
+        report(out, args.max_episode_steps, args.label_by, variants, args.reference, args.smooth)
         return
     if args.resume:
         requests = []

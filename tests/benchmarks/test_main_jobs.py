@@ -32,21 +32,25 @@ def test_maze_benchmark_runs_in_parallel_and_reports(tmp_path: Path) -> None:
     common = ["--out", str(tmp_path), "--max-episode-steps", "50"]
     args = ["--seeds", "0", "--steps", "600", "--algos", "vlog", "baseline", "--eval-episodes", "2", "--jobs", "2"]
     out = benchmark_output("maze.py", *args, *common, "--learning-starts", "200", "--hp", "policy_kwargs.hidden_size=16")
-    assert re.search(r"^vlog\s+1\s+600-600\s", out, re.MULTILINE), out
+    assert re.search(r"^VLOG\s+1\s+600-600\s", out, re.MULTILINE), out
     pngs = (
         "sb3_vlog_Maze-v0_success.png",
         "sb3_vlog_Maze-v0_eps_success.png",
+        "maze_success_main_methods.png",
+        "maze_latent_map_main_methods.png",
         "maze_latent_pca.png",
         "sb3_vlog_Maze-v0_train_stats.png",
     )
     for name in pngs:
         assert (tmp_path / name).stat().st_size > 1000, name
     report = benchmark_output("maze.py", "--report", *common)
-    assert re.search(r"^baseline\s+1\s", report, re.MULTILINE)
-    relapse_lines = report.split("below 0.9")[1]
+    assert re.search(r"^Baseline\s+1\s", report, re.MULTILINE)
+    assert "== main methods: VLOG, Baseline ==" in report and (tmp_path / "maze_tables.md").is_file()
+    per_seed = report.split("per seed, each run to its end")[1]
     # VLOG samples its latent when greedy (the authors' protocol): its prior-mean greedy policy is reported beside it
-    assert re.search(r"^  vlog\s+seed 0: (-|[0-9]+/[0-9]+) \((-|[0-9]+/[0-9]+)\) \[(-|[0-9]+/[0-9]+)\]$", relapse_lines, re.M)
-    assert re.search(r"^  baseline\s+seed 0: (-|[0-9]+/[0-9]+) \((-|[0-9]+/[0-9]+)\)$", relapse_lines, re.M)
+    first, lost = r"(-|[0-9.]+[kM])", r"(-|[0-9]+/[0-9]+)"
+    assert re.search(rf"^  VLOG\s+seed 0: {first} \({first}\) \[{first}\]; {lost} \({lost}\) \[{lost}\]$", per_seed, re.M)
+    assert re.search(rf"^  Baseline\s+seed 0: {first} \({first}\); {lost} \({lost}\)$", per_seed, re.M)
     check = benchmark_output("maze_policy_check.py", str(tmp_path / "vlog" / "seed_0"), str(tmp_path / "baseline" / "seed_0"))
     fractions = [float(v) for v in re.findall(r"^  (?:prior mean|executor)\s+([0-9.]+) of the readings$", check, re.MULTILINE)]
     assert len(fractions) == 2 and all(0.0 <= f <= 1.0 for f in fractions), check
@@ -68,7 +72,7 @@ def test_maze_benchmark_runs_asymmetric_ppo_and_resumes_it(tmp_path: Path) -> No
     args = ["--seeds", "0", "--steps", "256", "--algos", "asym-ppo", "--eval-episodes", "2", "--jobs", "1"]
     ppo = ["--hp", "n_steps=64", "batch_size=32", "--checkpoint-freq", "100"]
     out = benchmark_output("maze.py", *args, *common, *ppo)
-    assert re.search(r"^asym-ppo\s+1\s+250-250\s", out, re.MULTILINE), out
+    assert re.search(r"^AsymmetricPPO\s+1\s+250-250\s", out, re.MULTILINE), out
     run = tmp_path / "asym-ppo" / "seed_0"
     config = json.loads((run / "config.json").read_text())
     assert config["hyperparams"]["gamma"] == 0.995 and "learning_starts" not in config["hyperparams"]
@@ -77,7 +81,7 @@ def test_maze_benchmark_runs_asymmetric_ppo_and_resumes_it(tmp_path: Path) -> No
         (run / name).unlink()
     # the report of runs with no final model has the curves (the PCA reads the checkpoint's model)
     report = benchmark_output("maze.py", "--report", *common)
-    assert re.search(r"^asym-ppo\s+1\s+250-250\s", report, re.MULTILINE)
+    assert re.search(r"^AsymmetricPPO\s+1\s+250-250\s", report, re.MULTILINE)
     resumed = benchmark_output("maze.py", "--resume", *common)
     assert (run / "result.json").is_file() and (run / "model.zip").is_file(), resumed
     assert json.loads((run / "result.json").read_text())["completed"]

@@ -18,7 +18,7 @@ from sb3_vlog.common.safe_load import safe_custom_objects
 
 @dataclass
 class RunCurve:
-    """One run's evaluations, read from its directory (see :mod:`sb3_vlog.experiments.runner`)."""
+    """One run's evaluations, read from its directory (as :func:`sb3_vlog.experiments.runner.run_experiment` writes it)."""
 
     run_dir: Path
     env_id: str

@@ -384,6 +384,7 @@ TABLE_HEADER = (
     "mean success",
     "final success",
 )
+"""The columns of a table row (:func:`row_cells`); :func:`columns_legend` says what they mean."""
 
 
 def row_cells(row: PolicyRow) -> list[str]:
@@ -495,6 +496,7 @@ CSV_FIELDS = (
     "mean_success",
     "final_success",
 )
+"""The columns of :func:`write_summary_csv`: the figures of one seed (:class:`SeedFigures`) and where they belong."""
 
 
 def write_summary_csv(tables: dict[str, SummaryTable], path: str | Path) -> Path:

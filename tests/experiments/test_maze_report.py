@@ -19,7 +19,7 @@ from sb3_vlog.experiments.plotting import (
 )
 from sb3_vlog.experiments.runner import make_env
 
-from ..experiments.test_summary import fake_run
+from .test_summary import fake_run
 
 TINY = {"learning_starts": 10, "buffer_size": 1000, "policy_kwargs": {"hidden_size": 16}}
 

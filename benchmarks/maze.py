@@ -2,13 +2,24 @@
 
 Runs every (method, seed) with the paper's settings (replay of the whole run, epsilon 0.1, the
 paper's evaluation: 10 greedy and 10 epsilon-greedy episodes every max(T/200, 5000) steps) as
-``--jobs`` processes of one torch thread each, then prints one table (mean ± SEM over seeds) and
-writes the learning curves and the latent PCA (Fig. 2C, with the four wall-separated cells of
-Fig. 2D marked) as PNG files. Every run writes as it goes, so ``--report`` summarises runs that
-are still going or were cut short (up to the step they reached), and ``--resume`` continues them.
+``--jobs`` processes of one torch thread each, then reports them. Every run writes as it goes, so
+``--report`` summarises runs that are still going or were cut short, and ``--resume`` continues them.
+
+The report: the main methods (VLOG, VLOG-no-oracle, Baseline, by method below ``--out``) and each
+variant (another method below ``--out``, or each method below a ``--variants`` directory) beside
+VLOG, each set in a table up to the env steps all its runs reached (seeds, first greedy success >=
+0.9, seeds that solved, relapses after it, mean and final success; an epsilon-greedy block and a
+greedy block, VLOG's prior mean beside the others' argmax; a paired test by seed against VLOG),
+printed and written to ``maze_tables.md`` and ``maze_tables.csv``; and the figures, as PNG: Fig. 2B
+(``maze_success_main_methods.png``, ``maze_success_variants.png``: success against env steps,
+mean ± SEM over seeds of a moving average over ``--smooth`` evaluations, greedy and
+epsilon-greedy), Fig. 2D (``maze_latent_map_*.png``: each cell coloured by the principal
+components of the prior's and the posterior's mean), Fig. 2C (``maze_latent_pca.png``), both for
+each group's median seed, and each run's curves, KL and beta.
 
     python benchmarks/maze.py --seeds 0 1 --steps 4000000 --algos vlog baseline vlog-no-oracle --jobs 2
-    python benchmarks/maze.py --report --out runs/maze4m        # the table and figures of those runs
+    python benchmarks/maze.py --report --out runs/maze4m        # the tables and figures of those runs
+    python benchmarks/maze.py --report --out runs/maze4m --variants runs/maze4m-beta   # and a variant
     python benchmarks/maze.py --resume --out runs/maze4m --jobs 2
     python benchmarks/maze.py --seeds 0-7 --seed-batch 4 --jobs 2 --algos vlog baseline --out runs/maze8   # 4 seeds a process
 
@@ -370,7 +381,9 @@ def build_parser() -> argparse.ArgumentParser:
         help="train up to K of the --seeds of vlog, vlog-no-oracle or baseline in one process as one seed batch "
         "(sb3_vlog.common.seed_batch); other methods one run per process",
     )
-    parser.add_argument("--report", action="store_true", help="only print the table and write the figures of --out")
+    parser.add_argument(
+        "--report", action="store_true", help="only print the tables and write the tables and figures of the runs below --out"
+    )
     parser.add_argument("--resume", action="store_true", help="continue the unfinished runs below --out")
     parser.add_argument(
         "--label-by",
@@ -385,7 +398,7 @@ def build_parser() -> argparse.ArgumentParser:
         default=[],
         metavar="DIR",
         help="--report: more directories of runs, each method in each a variant group, '<method> (<DIR's name>)', "
-        "drawn and tabled beside the reference in their own figure and table",
+        "each beside the reference in a table of its own, together in one figure",
     )
     parser.add_argument(
         "--reference",

@@ -1,4 +1,5 @@
-"""Figures of many runs: learning curves (mean ± SEM over seeds) and the maze latent PCA (Fig. 2C)."""
+"""Figures of many runs: learning curves (mean ± SEM over seeds), the maze's success figure as the
+paper draws it (Fig. 2B), the latent PCA (Fig. 2C) and the map of the latent over the maze's cells (Fig. 2D)."""
 
 from __future__ import annotations
 

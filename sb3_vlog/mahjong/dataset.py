@@ -78,6 +78,7 @@ from sb3_vlog.mahjong.dataset_writer import (
     pymahjong_version,
 )
 from sb3_vlog.mahjong.records import unpack_bits
+from sb3_vlog.mahjong.split_rows import SplitRows, game_runs, split_rows
 
 __all__ = [
     "ARRAYS",
@@ -181,14 +182,13 @@ class MahjongDataset:
         self.reward_scale = float(reward_scale)
         self.augmenter = augmenter if augmenter is not None else TileAugmenter()
         self.rng = np.random.default_rng(seed)
-        game = np.asarray(self.arrays["game"])
-        if n and (int(game.min()) < 0 or int(game.max()) >= len(games)):
-            raise ValueError(
-                f"{self.path / 'game.npy'} holds game indices in [{int(game.min())}, {int(game.max())}] but "
-                f"{meta_path} lists {len(games)} games; the dataset is corrupt, rebuild it."
-            )
-        is_val = game_split[game] if n else np.zeros(0, dtype=bool)
-        self.split_indices = {"train": np.flatnonzero(~is_val), "validation": np.flatnonzero(is_val)}
+        # the splits as ranges of rows (a game's records are contiguous): memory per game, not per record
+        starts, run_games = game_runs(self.arrays["game"], len(games), self.path / "game.npy")
+        self.split_indices: dict[str, SplitRows] = {
+            "train": split_rows(starts, run_games, n, ~game_split),
+            "validation": split_rows(starts, run_games, n, game_split),
+        }
+        """The rows of each split (:class:`~sb3_vlog.mahjong.split_rows.SplitRows`; ``np.asarray`` gives them all)."""
         if verify:
             self.verify()
 
@@ -266,9 +266,9 @@ class MahjongDataset:
 
     def n_records(self, split: str = "train") -> int:
         """Number of records in a split."""
-        return int(self._indices(split).shape[0])
+        return len(self._indices(split))
 
-    def _indices(self, split: str) -> np.ndarray:
+    def _indices(self, split: str) -> SplitRows:
         if split not in self.split_indices:
             raise ValueError(f"split must be one of {SPLITS}, got {split!r}.")
         return self.split_indices[split]
@@ -285,9 +285,9 @@ class MahjongDataset:
         :param device: overrides the dataset's device
         """
         indices = self._indices(split)
-        if indices.shape[0] == 0:
+        if len(indices) == 0:
             raise ValueError(f"the {split!r} split of {self.path} is empty ({len(self.metadata['games'])} games in all).")
-        rows = indices[self.rng.integers(indices.shape[0], size=batch_size)]
+        rows = indices.take(self.rng.integers(len(indices), size=batch_size))
         return self.get(rows, augment=augment, device=device)
 
     def iterate(
@@ -306,7 +306,7 @@ class MahjongDataset:
         :param device: overrides the dataset's device
         """
         indices = self._indices(split)
-        for start in range(0, indices.shape[0], batch_size):
+        for start in range(0, len(indices), batch_size):
             yield self.get(indices[start : start + batch_size], augment=augment, device=device)
 
     def numpy_batch(self, rows: np.ndarray, augment: bool = False) -> dict[str, np.ndarray]:

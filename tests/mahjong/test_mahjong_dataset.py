@@ -95,7 +95,9 @@ def test_splits_are_by_game_and_iterate_covers_each_record_once(selfplay_dataset
     game = np.asarray(ds.arrays["game"])
     val_games = {i for i, g in enumerate(meta["games"]) if g["split"] == "validation"}
     assert 0 < len(val_games) < len(meta["games"])
-    train, val = ds.split_indices["train"], ds.split_indices["validation"]
+    # the splits are held as ranges of rows, at most one per game
+    assert len(ds.split_indices["train"].starts) + len(ds.split_indices["validation"].starts) <= len(meta["games"])
+    train, val = np.asarray(ds.split_indices["train"]), np.asarray(ds.split_indices["validation"])
     assert set(game[val]) == val_games and not set(game[train]) & val_games
     assert len(train) + len(val) == len(ds) == meta["counts"]["records"]
     seen = np.concatenate([b.indices.numpy() for b in ds.iterate("validation", batch_size=100)])

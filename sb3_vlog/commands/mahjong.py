@@ -240,10 +240,41 @@ def _add_train(sub: Any) -> None:
         type=int,
         default=0,
         metavar="STEPS",
-        help="gradient steps between validation evaluations; 0: only at the end",
+        help="gradient steps between validation evaluations (the validation loss, i.e. the training objective on the "
+        "validation records without augmentation, and the accuracy per decision type), written to evaluations.csv and "
+        "evaluations.png; the last step is evaluated too. 0: only the final accuracy report (no curve, no best model)",
     )
     p.add_argument(
-        "--eval-records", type=int, default=4096, metavar="N", help="validation records of the periodic evaluations"
+        "--eval-records",
+        type=int,
+        default=4096,
+        metavar="N",
+        help="the first N validation records are used by the periodic evaluations; 0: all of them (then every "
+        "evaluation, the best model's included, is on the same records as the final report)",
+    )
+    p.add_argument("--eval-batch-size", type=int, default=4096, metavar="N", help="records per forward pass of an evaluation")
+    p.add_argument(
+        "--best-metric",
+        choices=["accuracy", "loss", "none"],
+        default="accuracy",
+        help="keep the model of the best periodic evaluation as best_model.zip, by validation accuracy (higher is "
+        "better; the same measure for every method and objective) or validation loss (lower is better; under CQL it "
+        "moves with the target network and, for VLOG, with beta); none: keep no best model",
+    )
+    p.add_argument(
+        "--early-stop-patience",
+        type=int,
+        default=0,
+        metavar="N",
+        help="stop after N periodic evaluations in a row without an improvement of --best-metric; 0 (default): "
+        "never stop early",
+    )
+    p.add_argument(
+        "--early-stop-min-delta",
+        type=float,
+        default=0.0,
+        metavar="D",
+        help="the improvement of --best-metric (accuracy as a fraction, or loss) that resets the patience",
     )
     p.add_argument(
         "--checkpoint-freq", type=int, default=0, metavar="STEPS", help="gradient steps between checkpoints; 0: none"
@@ -273,7 +304,11 @@ def _run_train(args: argparse.Namespace) -> int:
         augment=not args.no_augment,
         log_interval=args.log_interval,
         eval_freq=args.eval_freq,
-        eval_max_records=args.eval_records,
+        eval_max_records=None if args.eval_records == 0 else args.eval_records,
+        eval_batch_size=args.eval_batch_size,
+        best_metric=None if args.best_metric == "none" else args.best_metric,
+        early_stop_patience=args.early_stop_patience,
+        early_stop_min_delta=args.early_stop_min_delta,
         checkpoint_freq=args.checkpoint_freq,
         progress_bar=args.progress,
         verbose=args.verbose,
@@ -282,12 +317,20 @@ def _run_train(args: argparse.Namespace) -> int:
     )
     stats = ", ".join(f"{k} {v:.4g}" for k, v in result.final_stats.items())
     print(f"{args.algo} {args.objective}: {result.steps} gradient steps in {result.wall_time_s:.0f} s; last {stats}")
+    if result.stopped_early:
+        print(f"stopped early after {result.steps} of {result.requested_steps} gradient steps (--early-stop-patience)")
     if result.accuracy is not None:
-        acc = result.accuracy
-        report = AccuracyReport(acc["split"], acc["records"], acc["correct"], acc["random_legal"], acc["per_type"])
-        print(f"held-out ({report.split}) top-1 agreement with the recorded actions:")
-        print(format_accuracy(report))
-    print(f"written to {Path(args.out).resolve()} (model.zip, tb/, result.json)")
+        print("held-out (validation) top-1 agreement of the final model with the recorded actions:")
+        print(format_accuracy(AccuracyReport.from_dict(result.accuracy)))
+    if result.best is not None:
+        best = result.best
+        print(
+            f"best model by validation {best['metric']}: {best['value']:.6g} at gradient step {best['step']} "
+            f"({best['records']} records)" + (f", {best['path']}" if best["path"] else "")
+        )
+        if best["accuracy"] is not None and best["step"] != result.steps:
+            print(format_accuracy(AccuracyReport.from_dict(best["accuracy"])))
+    print(f"written to {Path(args.out).resolve()} (model.zip, tb/, result.json, evaluations.csv)")
     return 0
 
 

@@ -46,6 +46,14 @@ class AccuracyReport:
         row = self.per_type[name]
         return row["correct"] / row["records"] if row["records"] else float("nan")
 
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> AccuracyReport:
+        """The report of a :meth:`to_dict` (e.g. read back from a run's ``result.json``)."""
+        per_type = {
+            name: {key: row[key] for key in ("records", "correct", "random_legal")} for name, row in data["per_type"].items()
+        }
+        return cls(str(data["split"]), int(data["records"]), int(data["correct"]), float(data["random_legal"]), per_type)
+
     def to_dict(self) -> dict[str, Any]:
         """Everything as plain JSON-able values, with the accuracies."""
         out = asdict(self)

@@ -15,13 +15,23 @@ from stable_baselines3.common.utils import get_device
 from sb3_vlog.mahjong.dataset import MahjongDataset
 from sb3_vlog.offline.models import OFFLINE_CONFIG_KEY, make_offline_model, offline_hyperparams
 from sb3_vlog.offline.objectives import OBJECTIVE_KEYS, make_objective
+from sb3_vlog.offline.selection import make_selection
 from sb3_vlog.offline.trainer import OfflineTrainer, OfflineTrainResult
 from sb3_vlog.version import __version__
 
 DEFAULT_REWARD_SCALE = 1e-3
 """Rewards (the hand's point change) in thousands of points: a mangan is -8 or +8."""
 
-RUN_ENTRIES = ("config.json", "result.json", "model.zip", "tb", "checkpoints")
+RUN_ENTRIES = (
+    "config.json",
+    "result.json",
+    "model.zip",
+    "best_model.zip",
+    "evaluations.csv",
+    "evaluations.png",
+    "tb",
+    "checkpoints",
+)
 """What an offline run writes into its directory; ``overwrite=True`` removes these, and only these."""
 
 
@@ -104,6 +114,10 @@ def run_offline(
     log_interval: int = 100,
     eval_freq: int = 0,
     eval_max_records: int | None = 4096,
+    eval_batch_size: int = 4096,
+    best_metric: str | None = "accuracy",
+    early_stop_patience: int = 0,
+    early_stop_min_delta: float = 0.0,
     checkpoint_freq: int = 0,
     progress_bar: bool = True,
     verbose: int = 0,
@@ -129,8 +143,15 @@ def run_offline(
         the TD loss depends on it
     :param augment: tile-symmetry augmentation of the training samples
     :param log_interval: gradient steps between log lines
-    :param eval_freq: gradient steps between validation evaluations (0: only at the end)
-    :param eval_max_records: validation records used by the periodic evaluations (the final one uses all)
+    :param eval_freq: gradient steps between validation evaluations (loss and accuracy; 0: only the
+        final report, no curve and no best model)
+    :param eval_max_records: validation records used by the periodic evaluations, the first ones
+        (``None``: all; the final report uses all)
+    :param eval_batch_size: records per forward pass of the evaluations
+    :param best_metric: ``"accuracy"`` or ``"loss"``: keep the best periodic evaluation's model as
+        ``best_model.zip``; ``None``: none (see :mod:`sb3_vlog.offline.selection`)
+    :param early_stop_patience: stop after this many evaluations without improvement (0: never)
+    :param early_stop_min_delta: the improvement of ``best_metric`` that resets the patience
     :param checkpoint_freq: gradient steps between checkpoints (0: none)
     :param progress_bar: show a progress bar
     :param verbose: 1 prints the logged scalars
@@ -147,6 +168,7 @@ def run_offline(
     algo_hp, objective_hp = split_hyperparams(objective, dict(hyperparams or {}))
     objective_obj = make_objective(objective, **objective_hp)
     out = Path(out_dir) if out_dir is not None else None
+    make_selection(best_metric, eval_freq, early_stop_patience, early_stop_min_delta)  # checked before any work
     if out is not None:
         check_run_dir(out, overwrite)  # before any work
     if isinstance(dataset, MahjongDataset):
@@ -168,6 +190,11 @@ def run_offline(
         "dataset_records": {"train": ds.n_records("train"), "validation": ds.n_records("validation")},
         "reward_scale": ds.reward_scale,
         "augment": augment,
+        "eval_freq": eval_freq,
+        "eval_max_records": eval_max_records,
+        "best_metric": best_metric,
+        "early_stop_patience": early_stop_patience,
+        "early_stop_min_delta": early_stop_min_delta,
         "seed": seed,
         "teacher": None if teacher is None else str(teacher),
         "sb3_vlog_version": __version__,
@@ -186,6 +213,10 @@ def run_offline(
         log_interval=log_interval,
         eval_freq=eval_freq,
         eval_max_records=eval_max_records,
+        eval_batch_size=eval_batch_size,
+        best_metric=best_metric,
+        early_stop_patience=early_stop_patience,
+        early_stop_min_delta=early_stop_min_delta,
         checkpoint_freq=checkpoint_freq,
         out_dir=out,
         tb_log_name=f"{algo}_{objective_obj.name}",

@@ -9,13 +9,23 @@ One gradient step::
     target            polyak update with model.tau every target_update_interval gradient steps
                       (tau = 1, the paper's default, is a hard copy)
 
+Every ``eval_freq`` steps, and after the last one, an evaluation on the first ``eval_max_records``
+validation records gives the validation loss (the training objective, :mod:`sb3_vlog.offline.validation`)
+and the top-1 accuracy per decision type (:mod:`sb3_vlog.offline.accuracy`); the best model by
+``best_metric`` is kept, and training stops early after ``early_stop_patience`` evaluations
+without improvement (:mod:`sb3_vlog.offline.selection`).
+
 A run directory holds::
 
     config.json        what was run (method, objective, steps, dataset, hyperparameters)
     tb/<name>_<i>/     TensorBoard logs (train/*, eval/*) and progress.csv, the same scalars as CSV
     checkpoints/       model_<step>_steps.zip every checkpoint_freq steps
+    evaluations.csv    one row per evaluation: step, records, loss and its terms, accuracy per type
+    evaluations.png    the validation loss and accuracy curves (needs matplotlib)
+    best_model.zip     the model of the best evaluation by best_metric (with eval_freq > 0)
     model.zip          the final model (loads with e.g. VLOGDQN.load, or sb3_vlog.offline.load_model)
-    result.json        the summary (final losses, held-out accuracy per decision type, wall time)
+    result.json        the summary (final losses, held-out accuracy per decision type, the curve,
+                       the best model and its held-out accuracy, whether it stopped early, wall time)
 """
 
 from __future__ import annotations
@@ -24,6 +34,7 @@ import json
 import os
 import sys
 import time
+import warnings
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any, cast
@@ -39,7 +50,13 @@ from sb3_vlog.common.guards import check_finite_logs
 from sb3_vlog.common.subnormals import flush_subnormals
 from sb3_vlog.mahjong.dataset import MahjongDataset
 from sb3_vlog.offline.accuracy import AccuracyReport, evaluate_accuracy
+from sb3_vlog.offline.curves import CURVE_FILE, FIGURE_FILE, EvalPoint, plot_curves, write_curve
 from sb3_vlog.offline.objectives import OfflineObjective, make_objective
+from sb3_vlog.offline.selection import make_selection
+from sb3_vlog.offline.validation import forked_rng, validation_loss
+
+BEST_MODEL_FILE = "best_model.zip"
+"""The best model's file in a run directory."""
 
 
 @dataclass
@@ -47,12 +64,21 @@ class OfflineTrainResult:
     """
     The summary of an offline run.
 
-    :param steps: gradient steps done
+    :param steps: gradient steps done (fewer than asked when it stopped early)
     :param wall_time_s: seconds of training (evaluations included)
     :param final_stats: the means of the logged training scalars over the last ``log_interval`` steps
-    :param evaluations: ``(step, validation accuracy)`` of each periodic evaluation
-    :param accuracy: the final held-out accuracy report as a dict (None when not evaluated)
+    :param evaluations: ``(step, validation accuracy)`` of each evaluation of the curve
+    :param accuracy: the final model's held-out accuracy on every validation record, as a dict
+        (None when not evaluated)
     :param out_dir: where the run was written (None: nothing written)
+    :param curve: the rows of ``evaluations.csv``: per evaluation the step, the records, the
+        validation loss and its terms, the accuracy overall and per decision type
+    :param best: the best evaluation by the selection metric: ``metric``, ``value``, ``step``,
+        ``records``, ``path`` (``best_model.zip``, None without ``out_dir``) and ``accuracy``, the best
+        model's report on every validation record (None when it cannot be evaluated); None without
+        periodic evaluations or a metric
+    :param stopped_early: whether early stopping ended the run
+    :param requested_steps: the gradient steps asked for
     """
 
     steps: int
@@ -61,6 +87,10 @@ class OfflineTrainResult:
     evaluations: list[tuple[int, float]] = field(default_factory=list)
     accuracy: dict[str, Any] | None = None
     out_dir: str | None = None
+    curve: list[dict[str, float | int]] = field(default_factory=list)
+    best: dict[str, Any] | None = None
+    stopped_early: bool = False
+    requested_steps: int = 0
 
 
 class OfflineTrainer:
@@ -74,9 +104,18 @@ class OfflineTrainer:
     :param objective: ``"cql"``, ``"bc"`` or an :class:`~sb3_vlog.offline.objectives.OfflineObjective`
     :param augment: tile-symmetry augmentation of each training sample (paper App. F.3)
     :param log_interval: gradient steps between log lines (means over the interval)
-    :param eval_freq: gradient steps between validation-accuracy evaluations (0: none during training)
+    :param eval_freq: gradient steps between validation evaluations (loss and accuracy); with
+        ``eval_freq > 0`` the last step is evaluated too (0: only the final report, no curve)
     :param eval_max_records: the periodic evaluations use the first records of the validation split
-        only (``None``: all); the final evaluation uses all
+        only (``None``: all, so that every evaluation is on the same records as the final report);
+        the final report uses all
+    :param eval_batch_size: records per forward pass of the evaluations
+    :param best_metric: keep the model of the best periodic evaluation by ``"accuracy"`` (higher is
+        better) or ``"loss"`` (the validation objective, lower is better) as ``out_dir/best_model.zip``;
+        ``None``: none (see :mod:`sb3_vlog.offline.selection` for the choice)
+    :param early_stop_patience: stop after this many periodic evaluations in a row without an
+        improvement of ``best_metric`` (0: never; needs ``eval_freq > 0`` and a ``best_metric``)
+    :param early_stop_min_delta: the improvement that resets the patience
     :param checkpoint_freq: gradient steps between checkpoints in ``out_dir/checkpoints`` (0: none)
     :param out_dir: the run directory (``None``: nothing written, logs to stdout only when ``verbose``)
     :param tb_log_name: name of the TensorBoard run under ``out_dir/tb``
@@ -93,6 +132,10 @@ class OfflineTrainer:
         log_interval: int = 100,
         eval_freq: int = 0,
         eval_max_records: int | None = None,
+        eval_batch_size: int = 4096,
+        best_metric: str | None = "accuracy",
+        early_stop_patience: int = 0,
+        early_stop_min_delta: float = 0.0,
         checkpoint_freq: int = 0,
         out_dir: str | os.PathLike[str] | None = None,
         tb_log_name: str = "offline",
@@ -112,6 +155,12 @@ class OfflineTrainer:
                 raise ValueError(f"{name} must be >= 1, got {value}.")
         if eval_freq < 0 or checkpoint_freq < 0:
             raise ValueError(f"eval_freq and checkpoint_freq must be >= 0, got {eval_freq} and {checkpoint_freq}.")
+        if eval_max_records is not None and eval_max_records < 1:
+            raise ValueError(f"eval_max_records must be >= 1 or None (all records), got {eval_max_records}.")
+        if eval_batch_size < 1:
+            raise ValueError(f"eval_batch_size must be >= 1, got {eval_batch_size}.")
+        self.selection = make_selection(best_metric, eval_freq, early_stop_patience, early_stop_min_delta)
+        """The best evaluation so far and the early-stopping count (None without ``best_metric``)."""
         self.model = model
         self.dataset = dataset
         self.objective = make_objective(objective) if isinstance(objective, str) else objective
@@ -120,6 +169,7 @@ class OfflineTrainer:
         self.log_interval = log_interval
         self.eval_freq = eval_freq
         self.eval_max_records = eval_max_records
+        self.eval_batch_size = eval_batch_size
         self.checkpoint_freq = checkpoint_freq
         self.out_dir = Path(out_dir) if out_dir is not None else None
         self.progress_bar = progress_bar
@@ -127,6 +177,9 @@ class OfflineTrainer:
         self.n_steps = 0
         """Gradient steps done by this trainer."""
         self.evaluations: list[tuple[int, float]] = []
+        self.curve: list[EvalPoint] = []
+        """The evaluations of the validation curve, in order."""
+        self._last_report: AccuracyReport | None = None
         if self.out_dir is not None:
             formats = (["stdout"] if verbose else []) + ["tensorboard", "csv"]
             self.logger: Logger = configure(str(self._next_tb_dir(tb_log_name)), formats)
@@ -189,6 +242,8 @@ class OfflineTrainer:
         model = self.model
         logs: dict[str, list[th.Tensor]] = {}
         stats: dict[str, float] = {}
+        stopped_early = False
+        done = 0
         bar = tqdm(
             total=n_steps, desc=f"{type(model).__name__} {self.objective.name}", unit="step", disable=not self.progress_bar
         )
@@ -199,27 +254,121 @@ class OfflineTrainer:
             if done % self.log_interval == 0 or done == n_steps:
                 stats = self._dump(logs, bar)
                 logs = {}
-            if self.eval_freq and done % self.eval_freq == 0 and done != n_steps:
-                self.evaluate(max_records=self.eval_max_records, dump=True)
+            if self.eval_freq and (done % self.eval_freq == 0 or done == n_steps):
+                stopped_early = self._periodic_evaluation() and done < n_steps
             if self.checkpoint_freq and done % self.checkpoint_freq == 0 and self.out_dir is not None:
                 (self.out_dir / "checkpoints").mkdir(parents=True, exist_ok=True)
                 model.save(self.out_dir / "checkpoints" / f"model_{model._n_updates}_steps.zip")
             bar.update(1)
+            if stopped_early:
+                if logs:
+                    stats = self._dump(logs, bar)
+                break
         bar.close()
-        model._current_progress_remaining = 0.0
-        report = self.evaluate(dump=True) if self.eval_freq or self.out_dir is not None else None
+        if stopped_early and self.verbose:
+            print(self._early_stop_message())
+        model._current_progress_remaining = 1.0 - done / n_steps
+        report = self._final_report() if self.eval_freq or self.out_dir is not None else None
+        best = self._best_summary(report)
         result = OfflineTrainResult(
-            steps=n_steps,
+            steps=done,
             wall_time_s=time.perf_counter() - start,
             final_stats=stats,
             evaluations=list(self.evaluations),
             accuracy=report.to_dict() if report is not None else None,
             out_dir=str(self.out_dir) if self.out_dir is not None else None,
+            curve=[p.row() for p in self.curve],
+            best=best,
+            stopped_early=stopped_early,
+            requested_steps=n_steps,
         )
         if self.out_dir is not None:
             model.save(self.out_dir / "model.zip")
+            self._write_figure()
             (self.out_dir / "result.json").write_text(json.dumps(asdict(result), indent=2))
         return result
+
+    def _periodic_evaluation(self) -> bool:
+        """
+        One evaluation of the curve; a new best model is saved.
+
+        :return: whether early stopping ends the run now
+        """
+        report = self.evaluate(max_records=self.eval_max_records)
+        sel = self.selection
+        if report is not None and sel is not None:
+            point = self.curve[-1]
+            if sel.update(point.step, point.value(sel.metric)) and self.out_dir is not None:
+                self.model.save(self.out_dir / BEST_MODEL_FILE)
+            self.logger.record(f"eval/best_{sel.metric}", sel.best_value)
+        self.logger.dump(self.model._n_updates)
+        return report is not None and sel is not None and sel.should_stop
+
+    def _early_stop_message(self) -> str:
+        sel = self.selection
+        assert sel is not None
+        return (
+            f"early stop at gradient step {self.model._n_updates}: no better validation {sel.metric} in "
+            f"{sel.since_best} evaluations (best {sel.best_value:.6g} at step {sel.best_step})"
+        )
+
+    def _final_report(self) -> AccuracyReport | None:
+        """The final model on every validation record: the last evaluation's when it used them all."""
+        n_val = self.dataset.n_records("validation")
+        if n_val == 0:
+            return None
+        if self.curve and self.curve[-1].step == self.model._n_updates and self.curve[-1].records == n_val:
+            return self._last_report
+        if not self.curve:  # no periodic evaluation: the final one is the curve's only point
+            return self.evaluate(dump=True)
+        with forked_rng(self.model.device):
+            report = evaluate_accuracy(self.model, self.dataset, "validation", batch_size=self.eval_batch_size)
+        self.logger.record("final/accuracy", report.accuracy)
+        self.logger.dump(self.model._n_updates)
+        return report
+
+    def _best_summary(self, final: AccuracyReport | None) -> dict[str, Any] | None:
+        """The best evaluation and the best model's report on every validation record."""
+        sel = self.selection
+        if sel is None or sel.best_step < 0:
+            return None
+        records = next(p.records for p in self.curve if p.step == sel.best_step)
+        path = self.out_dir / BEST_MODEL_FILE if self.out_dir is not None else None
+        if sel.best_step == self.model._n_updates:
+            report = final
+        elif path is not None:
+            from sb3_vlog.offline.models import load_model
+
+            best = load_model(path, device=str(self.model.device))
+            with forked_rng(self.model.device):
+                report = evaluate_accuracy(best, self.dataset, "validation", batch_size=self.eval_batch_size)
+        else:
+            report = None
+        return {
+            "metric": sel.metric,
+            "value": sel.best_value,
+            "step": sel.best_step,
+            "records": records,
+            "path": str(path) if path is not None else None,
+            "accuracy": report.to_dict() if report is not None else None,
+        }
+
+    def _write_figure(self) -> None:
+        """``evaluations.png`` from ``evaluations.csv``, when matplotlib is installed."""
+        assert self.out_dir is not None
+        if not self.curve:
+            return
+        try:
+            import matplotlib  # noqa: F401
+        except ImportError:
+            warnings.warn(
+                f"matplotlib is not installed, so {self.out_dir / FIGURE_FILE} is not drawn ({CURVE_FILE} has the "
+                "figures); pip install 'sb3-vlog[extra]'.",
+                stacklevel=3,
+            )
+            return
+        best = {"run": [self.selection.best_step]} if self.selection is not None and self.selection.best_step >= 0 else None
+        plot_curves({"run": [self.out_dir]}, self.out_dir / FIGURE_FILE, best_steps=best)
 
     def _dump(self, logs: dict[str, list[th.Tensor]], bar: tqdm) -> dict[str, float]:
         names = list(logs)
@@ -237,20 +386,38 @@ class OfflineTrainer:
 
     def evaluate(self, max_records: int | None = None, dump: bool = False) -> AccuracyReport | None:
         """
-        Validation accuracy (top-1 agreement with the recorded actions), logged under ``eval/``.
+        One evaluation of the validation curve: the validation loss (the training objective on the
+        validation records, no augmentation) and the top-1 agreement with the recorded actions,
+        overall and per decision type, logged under ``eval/`` and added to :attr:`curve` (and to
+        ``out_dir/evaluations.csv``). Its random numbers come from a fork of torch's generator,
+        so it does not change the training that follows.
 
         :param max_records: use the first records of the validation split only (``None``: all)
         :param dump: write the log line now
-        :return: the report, or None when the dataset has no validation records
+        :return: the accuracy report, or None when the dataset has no validation records
         """
         if self.dataset.n_records("validation") == 0:
             return None
-        report = evaluate_accuracy(self.model, self.dataset, "validation", max_records=max_records)
-        self.evaluations.append((self.model._n_updates, report.accuracy))
+        with forked_rng(self.model.device):
+            report = evaluate_accuracy(
+                self.model, self.dataset, "validation", batch_size=self.eval_batch_size, max_records=max_records
+            )
+        loss = validation_loss(
+            self.model, self.objective, self.dataset, "validation", batch_size=self.eval_batch_size, max_records=max_records
+        )
+        point = EvalPoint.from_reports(self.model._n_updates, report, loss)
+        self.curve.append(point)
+        self._last_report = report
+        self.evaluations.append((point.step, report.accuracy))
         self.logger.record("eval/accuracy", report.accuracy)
         for name in report.per_type:
             if report.per_type[name]["records"]:
                 self.logger.record(f"eval/accuracy_{name.replace('/', '_')}", report.type_accuracy(name))
+        self.logger.record("eval/loss", loss.loss)
+        for name, value in loss.terms.items():
+            self.logger.record(f"eval/{name}", value)
+        if self.out_dir is not None:
+            write_curve(self.curve, self.out_dir / CURVE_FILE)
         if dump:
             self.logger.dump(self.model._n_updates)
         return report

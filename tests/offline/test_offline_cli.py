@@ -55,3 +55,25 @@ def test_command_errors(selfplay_path: Path, tmp_path: Path, capsys: pytest.Capt
     assert "not a Mahjong dataset" in capsys.readouterr().err
     assert main(["mahjong", "accuracy", str(tmp_path / "none.zip"), "--dataset", str(selfplay_path)]) == 2
     assert "no saved model" in capsys.readouterr().err
+
+
+def test_train_curve_best_model_and_early_stop_flags(
+    selfplay_path: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "run"
+    args = ["mahjong", "train", "--dataset", str(selfplay_path), "--algo", "baseline", "--objective", "cql", "--steps", "10"]
+    args += ["--out", str(out), "--hp", *SMALL_HP, "--no-progress", "--eval-freq", "2", "--eval-records", "0"]
+    # an accuracy cannot improve by 2: the first evaluation stays the best, patience 1 stops at the second
+    args += ["--best-metric", "accuracy", "--early-stop-patience", "1", "--early-stop-min-delta", "2"]
+    assert main(args) == 0
+    text = capsys.readouterr().out
+    assert "stopped early after 4 of 10 gradient steps" in text
+    assert "best model by validation accuracy" in text and "at gradient step 2" in text
+    for name in ("model.zip", "best_model.zip", "evaluations.csv", "evaluations.png", "result.json"):
+        assert (out / name).is_file(), name
+    config = json.loads((out / "config.json").read_text())
+    assert config["best_metric"] == "accuracy" and config["early_stop_patience"] == 1 and config["eval_max_records"] is None
+    base = ["mahjong", "train", "--dataset", str(selfplay_path), "--algo", "baseline", "--objective", "bc", "--steps", "2"]
+    assert main([*base, "--out", str(tmp_path / "r2"), "--early-stop-patience", "3", "--no-progress"]) == 2
+    assert "early stopping needs periodic evaluations" in capsys.readouterr().err
+    assert not (tmp_path / "r2").exists()  # refused before any work

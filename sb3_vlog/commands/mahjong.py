@@ -2,7 +2,9 @@
 
 Sub-commands: ``build-dataset`` (Tenhou logs -> dataset), ``verify-dataset``, ``export-minari``
 (the dataset in Minari's format), ``arena`` (matches between players), ``train`` (offline CQL / BC
-training, :mod:`sb3_vlog.offline`) and ``accuracy`` (held-out agreement with the recorded actions).
+training, :mod:`sb3_vlog.offline`), ``accuracy`` (held-out agreement with the recorded actions),
+``accuracy-table`` (that agreement per decision type over runs, mean ± SEM over seeds) and
+``curves`` (the runs' validation curves).
 The data side (:mod:`sb3_vlog.mahjong`) knows nothing of the trainer: this module joins the two,
 e.g. it hands the arena :func:`sb3_vlog.offline.load_arena_player` as its model loader.
 
@@ -387,6 +389,117 @@ def _run_accuracy(args: argparse.Namespace) -> int:
     return 0
 
 
+def _add_accuracy_table(sub: Any) -> None:
+    p = add_command(
+        sub,
+        "accuracy-table",
+        help="held-out accuracy per decision type over runs: mean ± SEM over seeds, beside a random legal action",
+        description="Read the held-out accuracy reports of the offline runs at or below RUN_DIR (the result.json "
+        "that sb3-vlog mahjong train writes), group them by method and objective, and print per group the top-1 "
+        "accuracy overall and per decision type (discard, riichi, chi/pon/kan, ron/tsumo, pass, kyushukyuhai) as the "
+        "mean ± SEM over its runs (one per seed), with the expected accuracy of a uniformly random legal action "
+        "(mean 1/number of legal actions) and the records of each type. Runs without a report are listed as skipped. "
+        "Every run must have been scored on the same validation records.",
+        examples=[
+            "sb3-vlog mahjong accuracy-table runs/table1 --markdown accuracy.md --csv accuracy.csv",
+            "sb3-vlog mahjong accuracy-table runs/vlog-cql-* runs/baseline-cql-* --model best",
+        ],
+        notes=EXIT_NOTES,
+    )
+    p.add_argument("runs", nargs="+", metavar="RUN_DIR", help="offline run directories, or folders holding them")
+    p.add_argument(
+        "--model",
+        choices=["final", "best"],
+        default="final",
+        help="score each run's final model (model.zip) or its best_model.zip (chosen on the same validation records, "
+        "so optimistic)",
+    )
+    p.add_argument("--markdown", default=None, metavar="FILE", help="also write the table as Markdown")
+    p.add_argument("--csv", default=None, metavar="FILE", help="also write the table as CSV (fractions, mean and SEM columns)")
+    set_command(p, _run_accuracy_table)
+
+
+def _run_accuracy_table(args: argparse.Namespace) -> int:
+    from sb3_vlog.offline.accuracy_table import (
+        accuracy_table,
+        accuracy_table_markdown,
+        find_offline_runs,
+        format_accuracy_table,
+        write_accuracy_table,
+    )
+
+    skipped: list[str] = []
+    runs = find_offline_runs(args.runs, skipped)
+    table = accuracy_table(runs, model=args.model, skipped=skipped)
+    print(f"held-out top-1 accuracy (%) of the {args.model} models, mean ± SEM over n seeds:")
+    print(format_accuracy_table(table))
+    if table.skipped:
+        print(f"skipped {len(table.skipped)} run(s):")
+        for line in table.skipped:
+            print(f"  {line}")
+    if args.markdown:
+        Path(args.markdown).write_text(accuracy_table_markdown(table))
+        print(f"written: {args.markdown}")
+    if args.csv:
+        print(f"written: {write_accuracy_table(table, args.csv)}")
+    return 0
+
+
+def _add_curves(sub: Any) -> None:
+    from sb3_vlog.offline.curves import CURVE_METRICS
+
+    p = add_command(
+        sub,
+        "curves",
+        help="draw the validation curves of offline runs, mean ± SEM over seeds",
+        description="Read evaluations.csv of the offline runs at or below RUN_DIR (written by sb3-vlog mahjong train "
+        "with --eval-freq), group them by method and objective, and draw one panel per metric: per group the mean ± "
+        "SEM over its runs at each evaluated step (runs stopped early count until they stop); dotted lines mark the "
+        "steps of the saved best models.",
+        examples=[
+            "sb3-vlog mahjong curves runs/table1 --figure curves.png",
+            "sb3-vlog mahjong curves runs/table1 --figure types.png --metrics accuracy_riichi accuracy_chi_pon_kan",
+        ],
+        notes=EXIT_NOTES,
+    )
+    p.add_argument("runs", nargs="+", metavar="RUN_DIR", help="offline run directories, or folders holding them")
+    p.add_argument("--figure", required=True, metavar="PNG", help="the figure to write")
+    p.add_argument(
+        "--metrics",
+        nargs="+",
+        default=list(CURVE_METRICS),
+        metavar="COLUMN",
+        help="columns of evaluations.csv to draw: loss, accuracy, accuracy_<type> (accuracy_discard, accuracy_riichi, "
+        "accuracy_chi_pon_kan, accuracy_ron_tsumo, accuracy_pass), loss_<term> (loss_q_loss, loss_cql_term, "
+        "loss_bc_loss, loss_kl)",
+    )
+    set_command(p, _run_curves)
+
+
+def _run_curves(args: argparse.Namespace) -> int:
+    from sb3_vlog.offline.accuracy_table import find_offline_runs
+    from sb3_vlog.offline.curves import CURVE_FILE, plot_curves
+
+    skipped: list[str] = []
+    groups: dict[str, list[Path]] = {}
+    best: dict[str, list[int]] = {}
+    for run in find_offline_runs(args.runs, skipped):
+        if not (run.path / CURVE_FILE).is_file():
+            skipped.append(f"{run.path}: no {CURVE_FILE} (trained without --eval-freq)")
+            continue
+        groups.setdefault(run.label, []).append(run.path)
+        if run.result.get("best"):
+            best.setdefault(run.label, []).append(int(run.result["best"]["step"]))
+    if not groups:
+        raise ValueError(f"no run with {CURVE_FILE} at or below {', '.join(args.runs)} ({len(skipped)} skipped).")
+    figure = plot_curves(groups, args.figure, metrics=args.metrics, best_steps=best)
+    print(", ".join(f"{label}: {len(paths)} run(s)" for label, paths in groups.items()))
+    for line in skipped:
+        print(f"skipped {line}")
+    print(f"written: {figure}")
+    return 0
+
+
 def _add_verify_dataset(sub: Any) -> None:
     p = add_command(
         sub,
@@ -465,6 +578,8 @@ SUBCOMMANDS: list[Callable[[Any], None]] = [
     _add_arena,
     _add_train,
     _add_accuracy,
+    _add_accuracy_table,
+    _add_curves,
     _add_verify_dataset,
     _add_export_minari,
 ]

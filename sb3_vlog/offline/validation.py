@@ -89,4 +89,3 @@ def validation_loss(
     means = {name: float(value.cpu()) / total for name, value in sums.items()}
     loss = means.pop("loss")
     return LossReport(split, total, loss, means)
-

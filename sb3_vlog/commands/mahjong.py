@@ -2,7 +2,8 @@
 
 Sub-commands: ``build-dataset`` (Tenhou logs -> dataset), ``verify-dataset``, ``export-minari``
 (the dataset in Minari's format), ``arena`` (matches between players), ``train`` (offline CQL / BC
-training, :mod:`sb3_vlog.offline`), ``accuracy`` (held-out agreement with the recorded actions),
+training, :mod:`sb3_vlog.offline`), ``table1`` / ``table2`` (the paper's match protocols over model
+seeds), ``accuracy`` (held-out agreement with the recorded actions),
 ``accuracy-table`` (that agreement per decision type over runs, mean ± SEM over seeds) and
 ``curves`` (the runs' validation curves).
 The data side (:mod:`sb3_vlog.mahjong`) knows nothing of the trainer: this module joins the two,
@@ -148,8 +149,156 @@ def _add_arena(sub: Any) -> None:
     p.add_argument(
         "--csv", default=None, metavar="FILE", help="write the summary to this CSV file (per-match rows go next to it)"
     )
+    p.add_argument(
+        "--duplicate",
+        action="store_true",
+        help="play every deal in every seating (--matches a multiple of 6 for 2 players, 24 for 4) and, for 2 players, "
+        "test the per-deal difference (paired t-test and Wilcoxon signed-rank test)",
+    )
     _add_trust_module(p)
     set_command(p, _run_arena)
+
+
+def _arena_loader(args: argparse.Namespace) -> Any:
+    """``--loader``, else the trainer's loader (the arena itself knows nothing of sb3_vlog.offline)."""
+    if args.loader is not None:
+        return args.loader
+    from sb3_vlog.offline import load_arena_player
+
+    return functools.partial(load_arena_player, trusted_modules=tuple(args.trust_module))
+
+
+def _add_arena_options(p: argparse.ArgumentParser) -> None:
+    """The options of the Table 1 and Table 2 protocols: deals, hands, processes, seed, loader, output."""
+    p.add_argument(
+        "--deals",
+        type=int,
+        required=True,
+        metavar="N",
+        help="deals per pairing (Table 1) or table (Table 2), each played in every seating (6 or 24 matches)",
+    )
+    p.add_argument("--hands", type=int, default=8, metavar="N", help="hands per match (8 in the paper)")
+    add_jobs(p, None, what="processes playing matches")
+    add_seed(p, 0, help="seed of the deals (the same deals for every pairing or table) and the players")
+    p.add_argument(
+        "--loader",
+        default=None,
+        metavar="MODULE:FUNCTION",
+        help="function that loads a saved model given its path (default: sb3_vlog.offline.load_arena_player)",
+    )
+    p.add_argument("--out", required=True, metavar="DIR", help="directory for the Markdown table and the CSV files")
+    add_progress(p, True, what="the matches")
+    _add_trust_module(p)
+
+
+def _add_table1(sub: Any) -> None:
+    p = add_command(
+        sub,
+        "table1",
+        help="the paper's Table 1 over model seeds: a method (2 seats) against the Baseline (2 seats)",
+        description="Every tested model plays every reference model (--pairing all) or the one of the same index "
+        "(matched), two copies against two, in the 6 seatings of each of --deals deals (the same deals for every "
+        "pairing). Prints and writes the tested method's payoff (points per hand, its two seats summed) and match "
+        "win rate (one of its copies ranks first; 50 percent = equal strength) as mean ± SEM over the tested seeds and "
+        "over all matches, the per-seed figures, a one-sample t-test over seeds, and the paired t-test and "
+        "Wilcoxon signed-rank test of the per-deal differences tested - reference (two-sided).",
+        examples=[
+            "sb3-vlog mahjong table1 --tested runs/vlog-cql-s*/best_model.zip "
+            "--reference runs/baseline-cql-s*/best_model.zip --tested-name 'VLOG CQL' --reference-name 'Baseline CQL' "
+            "--deals 500 --jobs 16 --out results/table1-cql",
+            "sb3-vlog mahjong table1 --tested random --reference random --deals 2 --hands 1 --out /tmp/t1",
+        ],
+        notes=EXIT_NOTES,
+    )
+    p.add_argument("--tested", nargs="+", required=True, metavar="MODEL", help="the tested method's models, one per seed")
+    p.add_argument("--reference", nargs="+", required=True, metavar="MODEL", help="the reference (Baseline) models")
+    p.add_argument("--tested-name", default="tested", metavar="NAME", help="the tested method's name in the table")
+    p.add_argument("--reference-name", default="reference", metavar="NAME", help="the reference method's name")
+    p.add_argument(
+        "--pairing",
+        choices=["all", "matched"],
+        default="all",
+        help="all: every tested model with every reference model; matched: tested i with reference i",
+    )
+    _add_arena_options(p)
+    set_command(p, _run_table1)
+
+
+def _run_table1(args: argparse.Namespace) -> int:
+    from sb3_vlog.mahjong.arena_protocol import format_table1, run_table1, write_table1
+
+    started = time.time()
+    result = run_table1(
+        args.tested,
+        args.reference,
+        n_deals=args.deals,
+        hands_per_match=args.hands,
+        pairing=args.pairing,
+        seed=args.seed,
+        workers=args.jobs,
+        loader=_arena_loader(args),
+        tested_name=args.tested_name,
+        reference_name=args.reference_name,
+        progress=args.progress,
+    )
+    print(format_table1(result), end="")
+    matches = sum(len(r.matches) for _, _, r in result.pairings)
+    print(f"{matches} matches in {time.time() - started:.1f} s")
+    print("written: " + ", ".join(str(path) for path in write_table1(result, args.out)))
+    return 0
+
+
+def _add_table2(sub: Any) -> None:
+    p = add_command(
+        sub,
+        "table2",
+        help="the paper's Table 2 over model seeds: four methods at one table",
+        description="Table k seats seed k of each of the four methods (--method NAME MODEL... four times, the same "
+        "number of models each) and plays each of --deals deals in the 24 seatings (the same deals at every table). "
+        "Prints and writes per method the payoff, match win rate, hand win rate, deal-in rate, the share of matches "
+        "finished 1st/2nd/3rd/4th and the mean rank (mean ± SEM over the tables, and SEM over the matches), and per "
+        "pair of methods the paired t-test and Wilcoxon signed-rank test of their payoff difference by deal.",
+        examples=[
+            "sb3-vlog mahjong table2 --method VLOG runs/vlog-cql-s*/best_model.zip --method Oracle "
+            "runs/oracle-cql-s*/best_model.zip --method Suphx runs/suphx-cql-s*/best_model.zip --method OPD "
+            "runs/opd-cql-s*/best_model.zip --deals 200 --jobs 16 --out results/table2-cql",
+        ],
+        notes=EXIT_NOTES,
+    )
+    p.add_argument(
+        "--method",
+        nargs="+",
+        action="append",
+        required=True,
+        metavar="NAME MODEL",
+        help="a method's name then its models, one per seed; give it four times",
+    )
+    _add_arena_options(p)
+    set_command(p, _run_table2)
+
+
+def _run_table2(args: argparse.Namespace) -> int:
+    from sb3_vlog.mahjong.arena_protocol import format_table2, run_table2, write_table2
+
+    methods = []
+    for entry in args.method:
+        if len(entry) < 2:
+            raise ValueError(f"--method takes a name and at least one model, got {' '.join(entry)!r}.")
+        methods.append((entry[0], entry[1:]))
+    started = time.time()
+    result = run_table2(
+        methods,
+        n_deals=args.deals,
+        hands_per_match=args.hands,
+        seed=args.seed,
+        workers=args.jobs,
+        loader=_arena_loader(args),
+        progress=args.progress,
+    )
+    print(format_table2(result), end="")
+    print(f"{sum(len(t.matches) for t in result.tables)} matches in {time.time() - started:.1f} s")
+    print("written: " + ", ".join(str(path) for path in write_table2(result, args.out)))
+    return 0
 
 
 def _run_arena(args: argparse.Namespace) -> int:
@@ -158,11 +307,7 @@ def _run_arena(args: argparse.Namespace) -> int:
 
     if len(args.players) not in (2, 4):
         raise ValueError(f"give 2 or 4 players, got {len(args.players)}.")
-    loader: Any = args.loader
-    if loader is None:  # the trainer's loader: the arena itself knows nothing of sb3_vlog.offline
-        from sb3_vlog.offline import load_arena_player
-
-        loader = functools.partial(load_arena_player, trusted_modules=tuple(args.trust_module))
+    loader = _arena_loader(args)
     started = time.time()
     result = run_arena(
         args.players,
@@ -171,6 +316,7 @@ def _run_arena(args: argparse.Namespace) -> int:
         workers=args.jobs,
         seed=args.seed,
         loader=loader,
+        duplicate=args.duplicate,
     )
     print(format_summary(result))
     print(f"{args.matches} matches in {time.time() - started:.1f} s")
@@ -576,6 +722,8 @@ def _run_export_minari(args: argparse.Namespace) -> int:
 SUBCOMMANDS: list[Callable[[Any], None]] = [
     _add_build_dataset,
     _add_arena,
+    _add_table1,
+    _add_table2,
     _add_train,
     _add_accuracy,
     _add_accuracy_table,

@@ -144,18 +144,21 @@ def _init_worker(specs: Sequence[Any], loader: str | PlayerLoader | None, thread
     _WORKER["env"] = SeededMahjongEnv()
 
 
-def _run_match(task: tuple[int, int, int]) -> MatchResult:
-    match, seed, hands = task
+def _run_match(task: tuple[int, int, int, bool]) -> MatchResult:
+    match, seed, hands, duplicate = task
     players, policies = _WORKER["players"], _WORKER["policies"]
-    seating = seatings(len(players))[match % len(seatings(len(players)))]
+    rotations = seatings(len(players))
+    seating = rotations[match % len(rotations)]
     match_seed = hand_seed(seed, match)
+    deal = match // len(rotations) if duplicate else None
     _seed_everything(match_seed)
     for i, p in enumerate(players):
         reseed = getattr(p, "reseed", None)
         if callable(reseed):
             reseed(hand_seed(match_seed, 1000 + i))
-    payoffs, wins, deal_ins = play_match([policies[i] for i in seating], match_seed, hands, env=_WORKER["env"])
-    return MatchResult(match, tuple(seating), payoffs, wins, deal_ins)
+    walls = hand_seed(seed, deal) if deal is not None else match_seed
+    payoffs, wins, deal_ins = play_match([policies[i] for i in seating], walls, hands, env=_WORKER["env"])
+    return MatchResult(match, tuple(seating), payoffs, wins, deal_ins, deal)
 
 
 def run_arena(
@@ -167,12 +170,14 @@ def run_arena(
     loader: str | PlayerLoader | None = None,
     progress: bool = True,
     torch_threads: int | None = 1,
+    duplicate: bool = False,
 ) -> ArenaResult:
     """
     Play ``n_matches`` matches (see the module doc for the protocols).
 
     :param players: 2 or 4 players: ``"random"``, model paths, callables or objects with ``predict``
-    :param n_matches: number of matches
+    :param n_matches: number of matches; with ``duplicate``, a multiple of the seatings (6 for 2
+        players, 24 for 4)
     :param hands_per_match: hands per match
     :param workers: processes; ``None`` uses every core
     :param seed: seed of the walls and of the players' randomness (results do not depend on ``workers``)
@@ -180,11 +185,20 @@ def run_arena(
         :func:`sb3_vlog.offline.load_arena_player`; default :data:`DEFAULT_LOADER`)
     :param progress: show a progress bar
     :param torch_threads: torch threads per worker (``None`` leaves torch's default)
+    :param duplicate: play every deal in every seating (matches ``6 d .. 6 d + 5`` of two players,
+        ``24 d .. 24 d + 23`` of four, share the walls of deal ``d``), so that the luck of the deal
+        falls on every player alike and the matches pair by deal (:meth:`ArenaResult.paired_differences`)
     """
     if len(players) not in (2, 4):
         raise ValueError(f"the arena needs 2 players (Table 1 protocol) or 4 (Table 2), got {len(players)}.")
     if n_matches < 1 or hands_per_match < 1:
         raise ValueError(f"n_matches and hands_per_match must be at least 1, got {n_matches} and {hands_per_match}.")
+    n_seatings = len(seatings(len(players)))
+    if duplicate and n_matches % n_seatings:
+        raise ValueError(
+            f"duplicate matches play each deal in all {n_seatings} seatings of {len(players)} players: n_matches must be "
+            f"a multiple of {n_seatings}, got {n_matches}."
+        )
     for spec in players:  # fail early, in this process, on a bad description
         if isinstance(spec, (str, os.PathLike)) and str(spec) != "random":
             if not Path(spec).exists():
@@ -196,8 +210,13 @@ def run_arena(
     names = [player_name(p) for p in players]
     if len(set(names)) < len(names):
         names = [f"{n} #{i}" for i, n in enumerate(names)]
-    result = ArenaResult(players=names, protocol="table1" if len(players) == 2 else "table2", hands_per_match=hands_per_match)
-    tasks = [(m, seed, hands_per_match) for m in range(n_matches)]
+    result = ArenaResult(
+        players=names,
+        protocol="table1" if len(players) == 2 else "table2",
+        hands_per_match=hands_per_match,
+        duplicate=duplicate,
+    )
+    tasks = [(m, seed, hands_per_match, duplicate) for m in range(n_matches)]
     n_workers = min((os.cpu_count() or 1) if workers is None else int(workers), n_matches)
     if n_workers < 1:
         raise ValueError(f"workers must be at least 1, got {workers}.")

@@ -40,6 +40,8 @@ class MatchResult:
     :param payoffs: point change per hand and seat, ``(hands, 4)``
     :param wins: whether each seat won each hand, ``(hands, 4)``
     :param deal_ins: whether each seat dealt into a ron, ``(hands, 4)``
+    :param deal: the deal (walls) it was played on; matches of one deal were dealt the same tiles
+        (``None``: its own deal, the match number)
     """
 
     match: int
@@ -47,11 +49,25 @@ class MatchResult:
     payoffs: np.ndarray
     wins: np.ndarray
     deal_ins: np.ndarray
+    deal: int | None = None
+
+    @property
+    def deal_index(self) -> int:
+        """The deal it was played on (its match number when it has its own)."""
+        return self.match if self.deal is None else self.deal
 
     @property
     def winner_seat(self) -> int:
         """The seat with the highest total (lowest seat on ties)."""
         return int(np.argmax(self.payoffs.sum(axis=0)))
+
+    @property
+    def seat_ranks(self) -> np.ndarray:
+        """Each seat's final rank, 0 (first) to 3, by total; ties go to the lower seat, as for the winner."""
+        order = sorted(range(4), key=lambda seat: (-float(self.payoffs[:, seat].sum()), seat))
+        ranks = np.empty(4, dtype=np.int64)
+        ranks[order] = np.arange(4)
+        return ranks
 
 
 def play_match(

@@ -29,6 +29,13 @@ A dataset is a directory:
 
 Records of a game are contiguous; the train / validation split is by game identity.
 
+Memory: the arrays stay on disk, memory-mapped; a minibatch or an evaluation batch reads only
+its rows (and their next rows). The splits are held as ranges of rows
+(:class:`~sb3_vlog.mahjong.split_rows.SplitRows`), read from ``game.npy`` in chunks when the
+dataset is opened, so the process's own memory does not grow with the number of records. Only
+:meth:`MahjongDataset.verify` reads every array whole, through the memory maps, as pages of the
+page cache (not as copies).
+
 A dataset is built in a temporary folder beside its directory (``.NAME.building-*``) and moved in
 only once it is complete, so a failed or killed build leaves the previous dataset as it was (a
 killed build may leave its temporary folder behind; delete it). Replacing a dataset

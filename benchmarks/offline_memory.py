@@ -24,7 +24,6 @@ Linux only (``/proc/self/status``). Usage::
 from __future__ import annotations
 
 import argparse
-import multiprocessing as mp
 import shutil
 import sys
 import tempfile
@@ -35,6 +34,7 @@ import torch as th
 
 from sb3_vlog.commands.parsing import CommandParser, add_threads
 from sb3_vlog.common.process_memory import process_memory
+from sb3_vlog.mahjong.builder import pool_context
 from sb3_vlog.mahjong.dataset import MahjongDataset
 from sb3_vlog.mahjong.synthetic import RECORD_BYTES, generate_synthetic_dataset
 from sb3_vlog.offline.models import make_offline_model
@@ -67,7 +67,7 @@ def build_parser() -> argparse.ArgumentParser:
 def write_dataset(path: Path, records: int, seed: int) -> float:
     """Write the synthetic dataset in a child process; returns its seconds."""
     start = time.perf_counter()
-    child = mp.get_context("fork" if "fork" in mp.get_all_start_methods() else "spawn").Process(
+    child = pool_context().Process(
         target=generate_synthetic_dataset, args=(path, records), kwargs={"records_per_game": 8192, "seed": seed}
     )
     child.start()

@@ -43,3 +43,22 @@ def test_tiny_run_prints_both_precisions_and_the_ratio_last(dataset: Path) -> No
 def test_a_dataset_or_logs_is_required() -> None:
     out = subprocess.run([sys.executable, str(SCRIPT)], capture_output=True, text=True, timeout=120)
     assert out.returncode == 2 and "--dataset" in out.stderr
+
+
+def test_grid_prints_a_side_by_side_table_and_the_cost_of_a_match(dataset: Path) -> None:
+    args = ["--dataset", str(dataset), "--algo", "vlog", "baseline", "--objective", "bc", "cql", "--hidden-size", "8"]
+    args += ["--batch-size", "8", "--steps", "1", "--rounds", "1", "--precisions", "fp32", "--arena-matches", "1"]
+    args += ["--arena-hands", "1"]
+    out = subprocess.run([sys.executable, str(SCRIPT), *args], capture_output=True, text=True, check=True, timeout=600)
+    lines = out.stdout.strip().splitlines()
+    head = lines.index("gradient steps/s, device=cpu, torch threads=1 (wall clock; per CPU-second in brackets):")
+    assert lines[head + 1].split() == ["algo", "objective", "hidden", "batch", "fp32", "steps/s"]  # one precision: no ratio
+    rows = [line.split() for line in lines[head + 2 : head + 6]]
+    assert [row[:4] for row in rows] == [[a, o, "8", "8"] for a in ("vlog", "baseline") for o in ("bc", "cql")]
+    assert all(float(row[4]) > 0 for row in rows)
+    assert not any(line.startswith("bf16") for line in lines)
+    assert re.fullmatch(
+        r"arena: 1 match\(es\) of 1 hands, vlog x2 vs baseline x2, hidden 8, untrained, cpu, torch threads=1, 1 process: "
+        r"[0-9.]+ s per match \([0-9.]+ s per hand\)",
+        lines[-1],
+    ), lines[-1]

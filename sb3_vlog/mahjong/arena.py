@@ -187,7 +187,8 @@ def run_arena(
     :param torch_threads: torch threads per worker (``None`` leaves torch's default)
     :param duplicate: play every deal in every seating (matches ``6 d .. 6 d + 5`` of two players,
         ``24 d .. 24 d + 23`` of four, share the walls of deal ``d``), so that the luck of the deal
-        falls on every player alike and the matches pair by deal (:meth:`ArenaResult.paired_differences`)
+        falls on every player alike and the matches pair by deal
+        (:meth:`~sb3_vlog.mahjong.arena_stats.ArenaResult.paired_differences`)
     """
     if len(players) not in (2, 4):
         raise ValueError(f"the arena needs 2 players (Table 1 protocol) or 4 (Table 2), got {len(players)}.")

@@ -4,8 +4,8 @@ The observations are random bits, the legal actions a random set that holds the 
 the records form hands of four players taking turns (each record links to its player's next one,
 the last of each player's hand is ``done`` with a random point change as reward). Nothing in it is
 Mahjong: it has the shapes, the dtypes and the links of a real dataset, and is written through the
-same :class:`~sb3_vlog.mahjong.dataset_writer.DatasetWriter` (metadata, checksums, split by game),
-so :class:`~sb3_vlog.mahjong.dataset.MahjongDataset` and the trainer read it as any other.
+same ``DatasetWriter`` as real data (metadata, checksums, split by game), so
+:class:`~sb3_vlog.mahjong.dataset.MahjongDataset` and the trainer read it as any other.
 """
 
 from __future__ import annotations

@@ -388,7 +388,7 @@ class OfflineTrainer:
         """
         One evaluation of the validation curve: the validation loss (the training objective on the
         validation records, no augmentation) and the top-1 agreement with the recorded actions,
-        overall and per decision type, logged under ``eval/`` and added to :attr:`curve` (and to
+        overall and per decision type, logged under ``eval/`` and added to ``self.curve`` (and to
         ``out_dir/evaluations.csv``). Its random numbers come from a fork of torch's generator,
         so it does not change the training that follows.
 

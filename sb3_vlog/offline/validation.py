@@ -1,10 +1,11 @@
 """The training objective on held-out records: the validation loss of an offline model.
 
-The same objective as the gradient steps (:mod:`sb3_vlog.offline.objectives`: the method's TD
-loss, regularizer and CQL term, or the BC cross-entropy), computed on every record of a split in
-order, without augmentation and without gradients, in the model's precision. Its figures are
-record-weighted means over the batches, so they do not depend on the batch size: each of the
-objective's terms is a mean over its batch.
+The same objective as the gradient steps (:class:`~sb3_vlog.offline.CQLObjective`: the method's
+TD loss, regularizer and CQL term; :class:`~sb3_vlog.offline.BCObjective`: the cross-entropy and
+the regularizer over the number of actions), computed on every record of a split in order, without augmentation and
+without gradients, in the model's precision. Its figures are record-weighted means over the
+batches, so they do not depend on the batch size: each of the objective's terms is a mean over
+its batch.
 
 The evaluation draws its random numbers (VLOG's posterior samples, the Suphx-style gates) from a
 fork of torch's generator, so evaluating does not change the gradient steps that follow.

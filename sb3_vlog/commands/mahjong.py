@@ -2,7 +2,10 @@
 
 Sub-commands: ``build-dataset`` (Tenhou logs -> dataset), ``verify-dataset``, ``export-minari``
 (the dataset in Minari's format), ``arena`` (matches between players), ``train`` (offline CQL / BC
-training, :mod:`sb3_vlog.offline`) and ``accuracy`` (held-out agreement with the recorded actions).
+training, :mod:`sb3_vlog.offline`), ``table1`` / ``table2`` (the paper's match protocols over model
+seeds), ``accuracy`` (held-out agreement with the recorded actions),
+``accuracy-table`` (that agreement per decision type over runs, mean ± SEM over seeds) and
+``curves`` (the runs' validation curves).
 The data side (:mod:`sb3_vlog.mahjong`) knows nothing of the trainer: this module joins the two,
 e.g. it hands the arena :func:`sb3_vlog.offline.load_arena_player` as its model loader.
 
@@ -146,8 +149,156 @@ def _add_arena(sub: Any) -> None:
     p.add_argument(
         "--csv", default=None, metavar="FILE", help="write the summary to this CSV file (per-match rows go next to it)"
     )
+    p.add_argument(
+        "--duplicate",
+        action="store_true",
+        help="play every deal in every seating (--matches a multiple of 6 for 2 players, 24 for 4) and, for 2 players, "
+        "test the per-deal difference (paired t-test and Wilcoxon signed-rank test)",
+    )
     _add_trust_module(p)
     set_command(p, _run_arena)
+
+
+def _arena_loader(args: argparse.Namespace) -> Any:
+    """``--loader``, else the trainer's loader (the arena itself knows nothing of sb3_vlog.offline)."""
+    if args.loader is not None:
+        return args.loader
+    from sb3_vlog.offline import load_arena_player
+
+    return functools.partial(load_arena_player, trusted_modules=tuple(args.trust_module))
+
+
+def _add_arena_options(p: argparse.ArgumentParser) -> None:
+    """The options of the Table 1 and Table 2 protocols: deals, hands, processes, seed, loader, output."""
+    p.add_argument(
+        "--deals",
+        type=int,
+        required=True,
+        metavar="N",
+        help="deals per pairing (Table 1) or table (Table 2), each played in every seating (6 or 24 matches)",
+    )
+    p.add_argument("--hands", type=int, default=8, metavar="N", help="hands per match (8 in the paper)")
+    add_jobs(p, None, what="processes playing matches")
+    add_seed(p, 0, help="seed of the deals (the same deals for every pairing or table) and the players")
+    p.add_argument(
+        "--loader",
+        default=None,
+        metavar="MODULE:FUNCTION",
+        help="function that loads a saved model given its path (default: sb3_vlog.offline.load_arena_player)",
+    )
+    p.add_argument("--out", required=True, metavar="DIR", help="directory for the Markdown table and the CSV files")
+    add_progress(p, True, what="the matches")
+    _add_trust_module(p)
+
+
+def _add_table1(sub: Any) -> None:
+    p = add_command(
+        sub,
+        "table1",
+        help="the paper's Table 1 over model seeds: a method (2 seats) against the Baseline (2 seats)",
+        description="Every tested model plays every reference model (--pairing all) or the one of the same index "
+        "(matched), two copies against two, in the 6 seatings of each of --deals deals (the same deals for every "
+        "pairing). Prints and writes the tested method's payoff (points per hand, its two seats summed) and match "
+        "win rate (one of its copies ranks first; 50 percent = equal strength) as mean ± SEM over the tested seeds and "
+        "over all matches, the per-seed figures, a one-sample t-test over seeds, and the paired t-test and "
+        "Wilcoxon signed-rank test of the per-deal differences tested - reference (two-sided).",
+        examples=[
+            "sb3-vlog mahjong table1 --tested runs/vlog-cql-s*/best_model.zip "
+            "--reference runs/baseline-cql-s*/best_model.zip --tested-name 'VLOG CQL' --reference-name 'Baseline CQL' "
+            "--deals 500 --jobs 16 --out results/table1-cql",
+            "sb3-vlog mahjong table1 --tested random --reference random --deals 2 --hands 1 --out /tmp/t1",
+        ],
+        notes=EXIT_NOTES,
+    )
+    p.add_argument("--tested", nargs="+", required=True, metavar="MODEL", help="the tested method's models, one per seed")
+    p.add_argument("--reference", nargs="+", required=True, metavar="MODEL", help="the reference (Baseline) models")
+    p.add_argument("--tested-name", default="tested", metavar="NAME", help="the tested method's name in the table")
+    p.add_argument("--reference-name", default="reference", metavar="NAME", help="the reference method's name")
+    p.add_argument(
+        "--pairing",
+        choices=["all", "matched"],
+        default="all",
+        help="all: every tested model with every reference model; matched: tested i with reference i",
+    )
+    _add_arena_options(p)
+    set_command(p, _run_table1)
+
+
+def _run_table1(args: argparse.Namespace) -> int:
+    from sb3_vlog.mahjong.arena_protocol import format_table1, run_table1, write_table1
+
+    started = time.time()
+    result = run_table1(
+        args.tested,
+        args.reference,
+        n_deals=args.deals,
+        hands_per_match=args.hands,
+        pairing=args.pairing,
+        seed=args.seed,
+        workers=args.jobs,
+        loader=_arena_loader(args),
+        tested_name=args.tested_name,
+        reference_name=args.reference_name,
+        progress=args.progress,
+    )
+    print(format_table1(result), end="")
+    matches = sum(len(r.matches) for _, _, r in result.pairings)
+    print(f"{matches} matches in {time.time() - started:.1f} s")
+    print("written: " + ", ".join(str(path) for path in write_table1(result, args.out)))
+    return 0
+
+
+def _add_table2(sub: Any) -> None:
+    p = add_command(
+        sub,
+        "table2",
+        help="the paper's Table 2 over model seeds: four methods at one table",
+        description="Table k seats seed k of each of the four methods (--method NAME MODEL... four times, the same "
+        "number of models each) and plays each of --deals deals in the 24 seatings (the same deals at every table). "
+        "Prints and writes per method the payoff, match win rate, hand win rate, deal-in rate, the share of matches "
+        "finished 1st/2nd/3rd/4th and the mean rank (mean ± SEM over the tables, and SEM over the matches), and per "
+        "pair of methods the paired t-test and Wilcoxon signed-rank test of their payoff difference by deal.",
+        examples=[
+            "sb3-vlog mahjong table2 --method VLOG runs/vlog-cql-s*/best_model.zip --method Oracle "
+            "runs/oracle-cql-s*/best_model.zip --method Suphx runs/suphx-cql-s*/best_model.zip --method OPD "
+            "runs/opd-cql-s*/best_model.zip --deals 200 --jobs 16 --out results/table2-cql",
+        ],
+        notes=EXIT_NOTES,
+    )
+    p.add_argument(
+        "--method",
+        nargs="+",
+        action="append",
+        required=True,
+        metavar="NAME MODEL",
+        help="a method's name then its models, one per seed; give it four times",
+    )
+    _add_arena_options(p)
+    set_command(p, _run_table2)
+
+
+def _run_table2(args: argparse.Namespace) -> int:
+    from sb3_vlog.mahjong.arena_protocol import format_table2, run_table2, write_table2
+
+    methods = []
+    for entry in args.method:
+        if len(entry) < 2:
+            raise ValueError(f"--method takes a name and at least one model, got {' '.join(entry)!r}.")
+        methods.append((entry[0], entry[1:]))
+    started = time.time()
+    result = run_table2(
+        methods,
+        n_deals=args.deals,
+        hands_per_match=args.hands,
+        seed=args.seed,
+        workers=args.jobs,
+        loader=_arena_loader(args),
+        progress=args.progress,
+    )
+    print(format_table2(result), end="")
+    print(f"{sum(len(t.matches) for t in result.tables)} matches in {time.time() - started:.1f} s")
+    print("written: " + ", ".join(str(path) for path in write_table2(result, args.out)))
+    return 0
 
 
 def _run_arena(args: argparse.Namespace) -> int:
@@ -156,11 +307,7 @@ def _run_arena(args: argparse.Namespace) -> int:
 
     if len(args.players) not in (2, 4):
         raise ValueError(f"give 2 or 4 players, got {len(args.players)}.")
-    loader: Any = args.loader
-    if loader is None:  # the trainer's loader: the arena itself knows nothing of sb3_vlog.offline
-        from sb3_vlog.offline import load_arena_player
-
-        loader = functools.partial(load_arena_player, trusted_modules=tuple(args.trust_module))
+    loader = _arena_loader(args)
     started = time.time()
     result = run_arena(
         args.players,
@@ -169,6 +316,7 @@ def _run_arena(args: argparse.Namespace) -> int:
         workers=args.jobs,
         seed=args.seed,
         loader=loader,
+        duplicate=args.duplicate,
     )
     print(format_summary(result))
     print(f"{args.matches} matches in {time.time() - started:.1f} s")
@@ -240,10 +388,41 @@ def _add_train(sub: Any) -> None:
         type=int,
         default=0,
         metavar="STEPS",
-        help="gradient steps between validation evaluations; 0: only at the end",
+        help="gradient steps between validation evaluations (the validation loss, i.e. the training objective on the "
+        "validation records without augmentation, and the accuracy per decision type), written to evaluations.csv and "
+        "evaluations.png; the last step is evaluated too. 0: only the final accuracy report (no curve, no best model)",
     )
     p.add_argument(
-        "--eval-records", type=int, default=4096, metavar="N", help="validation records of the periodic evaluations"
+        "--eval-records",
+        type=int,
+        default=4096,
+        metavar="N",
+        help="the first N validation records are used by the periodic evaluations; 0: all of them (then every "
+        "evaluation, the best model's included, is on the same records as the final report)",
+    )
+    p.add_argument("--eval-batch-size", type=int, default=4096, metavar="N", help="records per forward pass of an evaluation")
+    p.add_argument(
+        "--best-metric",
+        choices=["accuracy", "loss", "none"],
+        default="accuracy",
+        help="keep the model of the best periodic evaluation as best_model.zip, by validation accuracy (higher is "
+        "better; the same measure for every method and objective) or validation loss (lower is better; under CQL it "
+        "moves with the target network and, for VLOG, with beta); none: keep no best model",
+    )
+    p.add_argument(
+        "--early-stop-patience",
+        type=int,
+        default=0,
+        metavar="N",
+        help="stop after N periodic evaluations in a row without an improvement of --best-metric; 0 (default): "
+        "never stop early",
+    )
+    p.add_argument(
+        "--early-stop-min-delta",
+        type=float,
+        default=0.0,
+        metavar="D",
+        help="the improvement of --best-metric (accuracy as a fraction, or loss) that resets the patience",
     )
     p.add_argument(
         "--checkpoint-freq", type=int, default=0, metavar="STEPS", help="gradient steps between checkpoints; 0: none"
@@ -273,7 +452,11 @@ def _run_train(args: argparse.Namespace) -> int:
         augment=not args.no_augment,
         log_interval=args.log_interval,
         eval_freq=args.eval_freq,
-        eval_max_records=args.eval_records,
+        eval_max_records=None if args.eval_records == 0 else args.eval_records,
+        eval_batch_size=args.eval_batch_size,
+        best_metric=None if args.best_metric == "none" else args.best_metric,
+        early_stop_patience=args.early_stop_patience,
+        early_stop_min_delta=args.early_stop_min_delta,
         checkpoint_freq=args.checkpoint_freq,
         progress_bar=args.progress,
         verbose=args.verbose,
@@ -282,12 +465,20 @@ def _run_train(args: argparse.Namespace) -> int:
     )
     stats = ", ".join(f"{k} {v:.4g}" for k, v in result.final_stats.items())
     print(f"{args.algo} {args.objective}: {result.steps} gradient steps in {result.wall_time_s:.0f} s; last {stats}")
+    if result.stopped_early:
+        print(f"stopped early after {result.steps} of {result.requested_steps} gradient steps (--early-stop-patience)")
     if result.accuracy is not None:
-        acc = result.accuracy
-        report = AccuracyReport(acc["split"], acc["records"], acc["correct"], acc["random_legal"], acc["per_type"])
-        print(f"held-out ({report.split}) top-1 agreement with the recorded actions:")
-        print(format_accuracy(report))
-    print(f"written to {Path(args.out).resolve()} (model.zip, tb/, result.json)")
+        print("held-out (validation) top-1 agreement of the final model with the recorded actions:")
+        print(format_accuracy(AccuracyReport.from_dict(result.accuracy)))
+    if result.best is not None:
+        best = result.best
+        print(
+            f"best model by validation {best['metric']}: {best['value']:.6g} at gradient step {best['step']} "
+            f"({best['records']} records)" + (f", {best['path']}" if best["path"] else "")
+        )
+        if best["accuracy"] is not None and best["step"] != result.steps:
+            print(format_accuracy(AccuracyReport.from_dict(best["accuracy"])))
+    print(f"written to {Path(args.out).resolve()} (model.zip, tb/, result.json, evaluations.csv)")
     return 0
 
 
@@ -341,6 +532,117 @@ def _run_accuracy(args: argparse.Namespace) -> int:
     if args.json:
         Path(args.json).write_text(json.dumps(report.to_dict(), indent=2))
         print(f"written: {args.json}")
+    return 0
+
+
+def _add_accuracy_table(sub: Any) -> None:
+    p = add_command(
+        sub,
+        "accuracy-table",
+        help="held-out accuracy per decision type over runs: mean ± SEM over seeds, beside a random legal action",
+        description="Read the held-out accuracy reports of the offline runs at or below RUN_DIR (the result.json "
+        "that sb3-vlog mahjong train writes), group them by method and objective, and print per group the top-1 "
+        "accuracy overall and per decision type (discard, riichi, chi/pon/kan, ron/tsumo, pass, kyushukyuhai) as the "
+        "mean ± SEM over its runs (one per seed), with the expected accuracy of a uniformly random legal action "
+        "(mean 1/number of legal actions) and the records of each type. Runs without a report are listed as skipped. "
+        "Every run must have been scored on the same validation records.",
+        examples=[
+            "sb3-vlog mahjong accuracy-table runs/table1 --markdown accuracy.md --csv accuracy.csv",
+            "sb3-vlog mahjong accuracy-table runs/vlog-cql-* runs/baseline-cql-* --model best",
+        ],
+        notes=EXIT_NOTES,
+    )
+    p.add_argument("runs", nargs="+", metavar="RUN_DIR", help="offline run directories, or folders holding them")
+    p.add_argument(
+        "--model",
+        choices=["final", "best"],
+        default="final",
+        help="score each run's final model (model.zip) or its best_model.zip (chosen on the same validation records, "
+        "so optimistic)",
+    )
+    p.add_argument("--markdown", default=None, metavar="FILE", help="also write the table as Markdown")
+    p.add_argument("--csv", default=None, metavar="FILE", help="also write the table as CSV (fractions, mean and SEM columns)")
+    set_command(p, _run_accuracy_table)
+
+
+def _run_accuracy_table(args: argparse.Namespace) -> int:
+    from sb3_vlog.offline.accuracy_table import (
+        accuracy_table,
+        accuracy_table_markdown,
+        find_offline_runs,
+        format_accuracy_table,
+        write_accuracy_table,
+    )
+
+    skipped: list[str] = []
+    runs = find_offline_runs(args.runs, skipped)
+    table = accuracy_table(runs, model=args.model, skipped=skipped)
+    print(f"held-out top-1 accuracy (%) of the {args.model} models, mean ± SEM over n seeds:")
+    print(format_accuracy_table(table))
+    if table.skipped:
+        print(f"skipped {len(table.skipped)} run(s):")
+        for line in table.skipped:
+            print(f"  {line}")
+    if args.markdown:
+        Path(args.markdown).write_text(accuracy_table_markdown(table))
+        print(f"written: {args.markdown}")
+    if args.csv:
+        print(f"written: {write_accuracy_table(table, args.csv)}")
+    return 0
+
+
+def _add_curves(sub: Any) -> None:
+    from sb3_vlog.offline.curves import CURVE_METRICS
+
+    p = add_command(
+        sub,
+        "curves",
+        help="draw the validation curves of offline runs, mean ± SEM over seeds",
+        description="Read evaluations.csv of the offline runs at or below RUN_DIR (written by sb3-vlog mahjong train "
+        "with --eval-freq), group them by method and objective, and draw one panel per metric: per group the mean ± "
+        "SEM over its runs at each evaluated step (runs stopped early count until they stop); dotted lines mark the "
+        "steps of the saved best models.",
+        examples=[
+            "sb3-vlog mahjong curves runs/table1 --figure curves.png",
+            "sb3-vlog mahjong curves runs/table1 --figure types.png --metrics accuracy_riichi accuracy_chi_pon_kan",
+        ],
+        notes=EXIT_NOTES,
+    )
+    p.add_argument("runs", nargs="+", metavar="RUN_DIR", help="offline run directories, or folders holding them")
+    p.add_argument("--figure", required=True, metavar="PNG", help="the figure to write")
+    p.add_argument(
+        "--metrics",
+        nargs="+",
+        default=list(CURVE_METRICS),
+        metavar="COLUMN",
+        help="columns of evaluations.csv to draw: loss, accuracy, accuracy_<type> (accuracy_discard, accuracy_riichi, "
+        "accuracy_chi_pon_kan, accuracy_ron_tsumo, accuracy_pass), loss_<term> (loss_q_loss, loss_cql_term, "
+        "loss_bc_loss, loss_kl)",
+    )
+    set_command(p, _run_curves)
+
+
+def _run_curves(args: argparse.Namespace) -> int:
+    from sb3_vlog.offline.accuracy_table import find_offline_runs
+    from sb3_vlog.offline.curves import CURVE_FILE, plot_curves
+
+    skipped: list[str] = []
+    groups: dict[str, list[Path]] = {}
+    best: dict[str, list[int]] = {}
+    for run in find_offline_runs(args.runs, skipped):
+        if not (run.path / CURVE_FILE).is_file():
+            skipped.append(f"{run.path}: no {CURVE_FILE} (trained without --eval-freq)")
+            continue
+        groups.setdefault(run.label, []).append(run.path)
+        if run.result.get("best"):
+            best.setdefault(run.label, []).append(int(run.result["best"]["step"]))
+    if not groups:
+        raise ValueError(f"no run with {CURVE_FILE} at or below {', '.join(args.runs)} ({len(skipped)} skipped).")
+    figure = plot_curves(groups, args.figure, metrics=args.metrics, best_steps=best)
+    print(", ".join(f"{label}: {len(paths)} run(s)" for label, paths in groups.items()))
+    for line in skipped:
+        print(f"skipped {line}")
+    print(f"written: {figure}")
     return 0
 
 
@@ -420,8 +722,12 @@ def _run_export_minari(args: argparse.Namespace) -> int:
 SUBCOMMANDS: list[Callable[[Any], None]] = [
     _add_build_dataset,
     _add_arena,
+    _add_table1,
+    _add_table2,
     _add_train,
     _add_accuracy,
+    _add_accuracy_table,
+    _add_curves,
     _add_verify_dataset,
     _add_export_minari,
 ]

@@ -23,10 +23,10 @@ The last line is ``vlog/dqn speed ratio: X`` (VLOGDQN's wall-clock env steps/s o
 ``--env maze`` a line ``vlog maze env steps/s: X`` follows. With ``--precision bf16`` and
 ``vlog-fp32`` a line ``vlog bf16/fp32 speed ratio: X`` comes before it.
 
-``--env maze --seed-batch K`` measures instead one seed against K seeds trained as one
+``--seed-batch K`` measures instead one seed against K seeds trained as one
 :class:`~sb3_vlog.common.seed_batch.SeedBatch` (VLOGDQN and BaselineDQN, fp32 and bf16, taking
-turns in ``--rounds`` chunks); its last line is ``vlog maze seed-batch speedup: X``, the batch's
-total env steps/s over the single run's (fp32).
+turns in ``--rounds`` chunks), on MinAtar (the CNN) or with ``--env maze`` (the MLP); its last line
+is ``vlog <env> seed-batch speedup: X``, the batch's total env steps/s over the single run's (fp32).
 
 Usage::
 
@@ -37,6 +37,7 @@ Usage::
     python benchmarks/throughput.py --env maze --algos vlog baseline   # last line: vlog maze env steps/s: X
     python benchmarks/throughput.py --precision bf16 --algos dqn vlog vlog-fp32 --rounds 4   # VLOGDQN in bf16
     python benchmarks/throughput.py --env maze --seed-batch 8 --rounds 4   # last line: vlog maze seed-batch speedup: X
+    python benchmarks/throughput.py --seed-batch 4 --rounds 4   # the MinAtar CNN: vlog minatar seed-batch speedup: X
 """
 
 from __future__ import annotations
@@ -293,8 +294,6 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     """The options of ``argv``, checked."""
     parser = build_parser()
     args = parser.parse_args(argv)
-    if args.seed_batch > 1 and args.env != "maze":
-        parser.error("--seed-batch runs MLP encoders only: use it with --env maze (the MinAtar CNN is refused)")
     if args.steps < 1 or args.warmup < 1:
         parser.error(f"--steps and --warmup must be >= 1, got {args.steps} and {args.warmup}")
     if not 1 <= args.rounds <= args.steps:
@@ -316,7 +315,7 @@ def seed_batch_main(args: argparse.Namespace) -> dict[str, float]:
     against K seeds as one :class:`~sb3_vlog.common.seed_batch.SeedBatch`, in this process, taking
     turns in ``--rounds`` chunks after each one's warm-up. The batch's figure is its total env
     steps/s (K seeds' steps). Prints one line per method and precision; the last line is
-    ``vlog maze seed-batch speedup: X`` (fp32 VLOGDQN: the precision whose learning is shown equal).
+    ``vlog <env> seed-batch speedup: X`` (fp32 VLOGDQN: the precision whose learning is shown equal).
 
     :return: the speedups (batch's total env steps/s over the single run's), by ``algo/precision``
     """

@@ -125,7 +125,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         default=1,
         metavar="K",
         help="train up to K seeds of a method in one process as one batched computation (vlog, vlog-no-oracle, "
-        "baseline; MLP encoders, fp32); each seed still writes its own run directory (see docs/performance.md)",
+        "baseline; MLP encoders or the MinAtar and Mahjong CNNs, fp32); each seed still writes its own run directory "
+        "(see docs/performance.md)",
     )
     add_threads(train, what="each run")
     add_device(train)
@@ -420,7 +421,7 @@ def _check_runs_can_start(
     Build the env and one model per method (on the CPU, nothing trained) before any run starts or
     any old run is replaced, so a misspelt env id, ``--env-kwargs`` or ``--hp`` name or value is one
     line and exit status 2, found once instead of by every run. With ``seed_batch``, what the seed
-    batch refuses (convolutional encoders, gradient clipping, bf16, ...) is found here too.
+    batch refuses (gradient clipping, bf16, an encoder of one's own with convolutions, ...) is found here too.
 
     :raises ValueError: naming the flag and the constructor's message
     """

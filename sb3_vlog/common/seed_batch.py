@@ -17,8 +17,10 @@ with seeds 0..K-1, each on its own env) and trains them in lockstep:
   swapped in while that seed acts, samples its replay buffer, draws its latent noise or runs its
   callbacks), its replay buffer, epsilon-greedy, learning starts, target updates and callbacks.
 
-What it cannot run is refused with a one-line reason (:func:`check_seed_batch`): a class that has
-not opted in (``seed_batch_supported``), convolutional encoders, gradient clipping, episode-based
+The encoders may be MLPs or the paper's CNNs (:data:`BATCHED_CNNS`: MinAtar's and Mahjong's), whose
+convolutions ``vmap`` runs as one grouped convolution over the K seeds. What it cannot run is refused
+with a one-line reason (:func:`check_seed_batch`): a class that has not opted in
+(``seed_batch_supported``), a convolution outside those encoders, gradient clipping, episode-based
 ``train_freq``, models whose settings differ, or ``bf16`` where it would run.
 """
 
@@ -40,6 +42,7 @@ from sb3_vlog.common.base import GuidedDQNBase
 from sb3_vlog.common.latent import AdaptiveBeta, latent_noise, recorded_noise, replayed_noise
 from sb3_vlog.common.replay_samples import OracleReplayBufferSamples
 from sb3_vlog.common.subnormals import flush_subnormals
+from sb3_vlog.common.torch_layers import MahjongCNN, MinAtarCNN
 
 SEED_BATCH_ATTR = "seed_batch_supported"
 """The class attribute by which an algorithm class says the seed batch runs it (set on the class itself)."""
@@ -61,6 +64,13 @@ COMPARED_SETTINGS = (
     "prior_kl_scale",
 )
 """Settings every model of a batch must share (they run in lockstep on one update)."""
+
+BATCHED_CNNS: tuple[type[nn.Module], ...] = (MinAtarCNN, MahjongCNN)
+"""The convolutional encoders the batch runs (exactly these classes): their layers run under ``vmap`` (a
+convolution over K seeds' weights becomes one grouped convolution), their CPU fast paths step aside there
+(:func:`~sb3_vlog.common.torch_layers.under_vmap`), and one batched step equals K single steps (the tests)."""
+
+CONV_LAYERS = (nn.Conv1d, nn.Conv2d, nn.Conv3d, nn.ConvTranspose1d, nn.ConvTranspose2d, nn.ConvTranspose3d)
 
 
 def check_seed_batch(models: Sequence[GuidedDQNBase], allow_bf16: bool = False) -> None:
@@ -89,11 +99,14 @@ def check_seed_batch(models: Sequence[GuidedDQNBase], allow_bf16: bool = False) 
                 )
         if model.device != lead.device:
             raise ValueError(f"SeedBatch: the models are on different devices ({lead.device} vs {model.device}).")
-    if any(isinstance(m, nn.Conv1d | nn.Conv2d | nn.Conv3d) for m in lead.policy.modules()):
-        raise ValueError(
-            "SeedBatch runs MLP encoders only: this policy has convolutional layers (MinAtar, Mahjong), whose batched "
-            "form is not implemented yet; train its seeds as separate runs."
-        )
+    shown = {id(layer) for m in lead.policy.modules() if type(m) in BATCHED_CNNS for layer in m.modules()}
+    for name, m in lead.policy.named_modules():
+        if isinstance(m, CONV_LAYERS) and id(m) not in shown:
+            raise ValueError(
+                f"SeedBatch runs convolutions only inside MinAtarCNN and MahjongCNN (shown to batch under vmap): this "
+                f"policy's {name} is a {type(m).__name__} outside them; use one of those encoders or train its seeds as "
+                "separate runs."
+            )
     if lead.max_grad_norm is not None:
         raise ValueError(
             f"SeedBatch does not clip gradients (each seed would need its own norm): max_grad_norm={lead.max_grad_norm}; "

@@ -23,6 +23,17 @@ NATURE_CNN_MIN_SIZE = 36
 """The smallest height and width SB3's ``NatureCNN`` (which ``CombinedExtractor`` gives image keys) can read."""
 
 
+def under_vmap(x: th.Tensor) -> bool:
+    """
+    Whether ``x`` is a tensor batched by ``torch.func.vmap`` (the seed batch runs the encoders so:
+    :class:`~sb3_vlog.common.seed_batch.SeedBatch`). Under ``vmap`` ``x.shape`` is one seed's and
+    a memory format other than the default cannot be asked for, so the encoders' CPU fast paths
+    (channels-last) step aside and the plain layers run, which ``vmap`` batches (a convolution
+    becomes one grouped convolution over the K seeds).
+    """
+    return bool(th._C._functorch.is_batchedtensor(x))
+
+
 def _scalar_box_error(key: str | None, owner: str) -> ValueError:
     where = "the observation" if key is None else f"key {key!r}"
     return ValueError(
@@ -186,7 +197,7 @@ class MinAtarCNN(BaseFeaturesExtractor):
         x = _join_channels(observations, self._keys)
         if not self._last_is_linear:
             return self.cnn(x)
-        if x.shape[0] > 1 and x.device.type == "cpu":
+        if x.shape[0] > 1 and x.device.type == "cpu" and not under_vmap(x):
             x = x.contiguous(memory_format=th.channels_last)
         h = self.cnn[:6](x)
         last = cast(nn.Conv2d, self.cnn[6])

@@ -100,8 +100,11 @@ def test_bf16_run_labels_the_precision_and_prints_its_ratio(load_script) -> None
     assert bench.make_model("baseline", parsed).precision == "bf16"
 
 
-def test_maze_seed_batch_run_prints_the_speedup_last() -> None:
-    args = ["--env", "maze", "--seed-batch", "2", "--steps", "16", "--warmup", "128", "--buffer-size", "500", "--rounds", "2"]
+@pytest.mark.parametrize("env", ["maze", "minatar"])
+def test_seed_batch_run_prints_the_speedup_last(env: str) -> None:
+    if env == "minatar":
+        pytest.importorskip("minatar")
+    args = ["--env", env, "--seed-batch", "2", "--steps", "16", "--warmup", "128", "--buffer-size", "500", "--rounds", "2"]
     out = subprocess.run([sys.executable, str(SCRIPT), *args], capture_output=True, text=True, check=True, timeout=600)
     lines = out.stdout.strip().splitlines()
     speedups = {}
@@ -110,7 +113,5 @@ def test_maze_seed_batch_run_prints_the_speedup_last() -> None:
         assert match, line
         speedups[(match.group(1), match.group(2))] = float(match.group(3))
     assert sorted(speedups) == [("BaselineDQN", "bf16"), ("BaselineDQN", "fp32"), ("VLOGDQN", "bf16"), ("VLOGDQN", "fp32")]
-    last = re.fullmatch(r"vlog maze seed-batch speedup: ([0-9.]+)", lines[-1])
+    last = re.fullmatch(rf"vlog {env} seed-batch speedup: ([0-9.]+)", lines[-1])
     assert last and float(last.group(1)) == pytest.approx(speedups[("VLOGDQN", "fp32")], abs=0.006)
-    refused = subprocess.run([sys.executable, str(SCRIPT), "--seed-batch", "2"], capture_output=True, text=True, timeout=60)
-    assert refused.returncode == 2 and "MLP encoders only" in refused.stderr

@@ -17,22 +17,38 @@ from sb3_vlog.experiments.runner import RUN_FILES, resume_seed_batch, run_seed_b
 from .test_evaluation import StopAt, monitor_rows
 
 MAZE = "sb3_vlog/Maze-v0"
-SHORT_MAZE = {"max_episode_steps": 60}
+MINATAR = "sb3_vlog/NoisyMinAtar-Breakout-v0"
+SHORT_EPISODES = {"max_episode_steps": 60}  # the maze's and MinAtar's
 SMALL = {"learning_starts": 200, "policy_kwargs": {"hidden_size": 32}, "target_update_interval": 200}
 CLASSES = {"vlog": VLOGDQN, "baseline": BaselineDQN}
 
 
-@pytest.mark.parametrize("algo", ["vlog", "baseline"])
-def test_a_resumed_seed_batch_equals_one_uninterrupted_batch(tmp_path: Path, algo: str) -> None:
+SIZES = {MAZE: (1_200, 500, 850), MINATAR: (600, 240, 420)}
+"""The runs' env steps, the checkpoint interval (a multiple of train_freq) and where the cut run stops (past
+its last checkpoint), per env."""
+
+
+@pytest.mark.parametrize(("env_id", "algo"), [(MAZE, "vlog"), (MAZE, "baseline"), (MINATAR, "vlog")])
+def test_a_resumed_seed_batch_equals_one_uninterrupted_batch(tmp_path: Path, env_id: str, algo: str) -> None:
+    hyperparams = SMALL
+    if env_id == MINATAR:  # the MinAtar CNN batched, the noisy env checkpointed mid-episode; shorter, smaller batches
+        pytest.importorskip("minatar")
+        hyperparams = {**SMALL, "learning_starts": 100, "batch_size": 32}
+    steps, every, stop = SIZES[env_id]
     settings = dict(
-        steps=1_200, hyperparams=SMALL, eval_freq=400, n_eval_episodes=2, checkpoint_freq=500, env_kwargs=SHORT_MAZE
+        steps=steps,
+        hyperparams=hyperparams,
+        eval_freq=400,
+        n_eval_episodes=2,
+        checkpoint_freq=every,
+        env_kwargs=SHORT_EPISODES,
     )
     seeds = [1, 2]
-    whole = run_seed_batch(MAZE, algo, seeds, out_dirs=[tmp_path / "whole" / str(s) for s in seeds], **settings)
+    whole = run_seed_batch(env_id, algo, seeds, out_dirs=[tmp_path / "whole" / str(s) for s in seeds], **settings)
     cut_dirs = [tmp_path / "cut" / str(s) for s in seeds]
-    cut = run_seed_batch(MAZE, algo, seeds, out_dirs=cut_dirs, callbacks=[[StopAt(850)], [StopAt(850)]], **settings)
+    cut = run_seed_batch(env_id, algo, seeds, out_dirs=cut_dirs, callbacks=[[StopAt(stop)], [StopAt(stop)]], **settings)
     assert not any(r.completed for r in cut) and not any((d / "result.json").exists() for d in cut_dirs)
-    assert {load_checkpoint_state(d)["num_timesteps"] for d in cut_dirs} == {500}
+    assert {load_checkpoint_state(d)["num_timesteps"] for d in cut_dirs} == {every}
     # a resume reads every file of every run before it changes any: a missing one in the second run
     # leaves the first run's files (which a resume cuts back to the checkpoint) as they were
     before = {
@@ -44,14 +60,14 @@ def test_a_resumed_seed_batch_equals_one_uninterrupted_batch(tmp_path: Path, alg
         resume_seed_batch(cut_dirs)
     assert {path: path.read_bytes() for path in before} == before
     buffer.with_suffix(".aside").rename(buffer)
-    resumed = run_seed_batch(MAZE, algo, seeds, out_dirs=cut_dirs, resume=True, **settings)
+    resumed = run_seed_batch(env_id, algo, seeds, out_dirs=cut_dirs, resume=True, **settings)
     cls = CLASSES[algo]
     for seed, w, r in zip(seeds, whole, resumed, strict=True):
         assert r.completed and r.seed == seed
         a, b = cls.load(tmp_path / "whole" / str(seed) / "model.zip"), cls.load(tmp_path / "cut" / str(seed) / "model.zip")
         for (name, x), (_, y) in zip(a.policy.state_dict().items(), b.policy.state_dict().items(), strict=True):
             assert th.equal(x, y), name
-        assert a.num_timesteps == b.num_timesteps == 1_200 and a._n_updates == b._n_updates
+        assert a.num_timesteps == b.num_timesteps == steps and a._n_updates == b._n_updates
         eval_a = np.load(tmp_path / "whole" / str(seed) / "evaluations.npz")
         eval_b = np.load(tmp_path / "cut" / str(seed) / "evaluations.npz")
         for key in ("timesteps", "results", "ep_lengths", "eps_results", "eps_ep_lengths"):
@@ -66,7 +82,7 @@ def test_a_resumed_seed_batch_equals_one_uninterrupted_batch(tmp_path: Path, alg
 
 
 def test_a_seed_batch_locks_its_run_directories_and_a_failed_start_leaves_nothing(tmp_path: Path) -> None:
-    settings = dict(steps=1_200, hyperparams=SMALL, eval_freq=400, n_eval_episodes=2, env_kwargs=SHORT_MAZE)
+    settings = dict(steps=1_200, hyperparams=SMALL, eval_freq=400, n_eval_episodes=2, env_kwargs=SHORT_EPISODES)
     dirs = [tmp_path / "batch" / str(s) for s in (1, 2)]
     dirs[1].mkdir(parents=True)
     with RunLock(dirs[1]), pytest.raises(RunLockedError, match="is in use by"):  # another writer holds seed 2's

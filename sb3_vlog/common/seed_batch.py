@@ -134,35 +134,49 @@ class SeedStreams:
     the latent noise and a seed's callbacks (evaluation, checkpoints) draw from them as in the seed's
     own run, so a checkpoint's random state is its seed's.
 
+    A block that draws from torch only (the acting noise) can leave NumPy's state alone
+    (``active(k, numpy=False)``): reading and setting NumPy's legacy state costs about 60 us each,
+    torch's about 1 us.
+
     :param n: the number of seeds
     :param cuda: also keep the CUDA generator's state per seed
     """
 
     def __init__(self, n: int, cuda: bool = False) -> None:
         self.cuda = cuda and th.cuda.is_available()
-        self.states: list[tuple[Any, ...] | None] = [None] * n
+        self.numpy_states: list[Any] = [None] * n
+        self.torch_states: list[tuple[th.Tensor, th.Tensor | None] | None] = [None] * n
 
-    def _get(self) -> tuple[Any, ...]:
-        return (np.random.get_state(), th.get_rng_state(), th.cuda.get_rng_state() if self.cuda else None)
+    def _get_torch(self) -> tuple[th.Tensor, th.Tensor | None]:
+        return th.get_rng_state(), th.cuda.get_rng_state() if self.cuda else None
 
     def capture(self, k: int) -> None:
         """Make the current global random states seed ``k``'s."""
-        self.states[k] = self._get()
+        self.numpy_states[k] = np.random.get_state()
+        self.torch_states[k] = self._get_torch()
 
     @contextlib.contextmanager
-    def active(self, k: int) -> Iterator[None]:
-        """Run the block with seed ``k``'s random states; they are kept for its next block."""
-        state = self.states[k]
-        if state is None:
+    def active(self, k: int, numpy: bool = True) -> Iterator[None]:
+        """
+        Run the block with seed ``k``'s random states; they are kept for its next block.
+
+        :param numpy: also NumPy's (``False``: for a block that draws from torch only; NumPy's
+            global state is then left as it is, and a NumPy draw in the block would not be seed ``k``'s)
+        """
+        torch_state = self.torch_states[k]
+        if torch_state is None:
             raise RuntimeError(f"SeedStreams: seed {k}'s random state was never captured.")
-        np.random.set_state(state[0])
-        th.set_rng_state(state[1])
+        if numpy:
+            np.random.set_state(self.numpy_states[k])
+        th.set_rng_state(torch_state[0])
         if self.cuda:
-            th.cuda.set_rng_state(state[2])
+            th.cuda.set_rng_state(torch_state[1])  # type: ignore[arg-type]
         try:
             yield
         finally:
-            self.states[k] = self._get()
+            if numpy:
+                self.numpy_states[k] = np.random.get_state()
+            self.torch_states[k] = self._get_torch()
 
 
 class _StepModule(nn.Module):
@@ -502,11 +516,16 @@ class SeedBatch:
             acting = lead.num_timesteps >= lead.learning_starts
             noise: list[list[th.Tensor]] = []
             for k, (model, callback) in enumerate(zip(self.models, callbacks, strict=True)):
-                with self.streams.active(k):
-                    if step == 0:
+                if step == 0:
+                    with self.streams.active(k):
                         model.policy.set_training_mode(False)
                         callback.on_rollout_start()  # a checkpoint is written here, after the previous gradient steps
-                    if acting:
+                        if acting:
+                            noise.append(self.acting_noise())
+                elif acting and self._act_noise == []:  # nothing to draw (the Baseline)
+                    noise.append([])
+                elif acting:
+                    with self.streams.active(k, numpy=False):  # the latent noise: torch's stream only
                         noise.append(self.acting_noise())
             greedy = self.greedy_actions(noise) if acting else None
             stopped = False

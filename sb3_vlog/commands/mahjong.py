@@ -414,8 +414,7 @@ def _add_train(sub: Any) -> None:
         type=int,
         default=0,
         metavar="N",
-        help="stop after N periodic evaluations in a row without an improvement of --best-metric; 0 (default): "
-        "never stop early",
+        help="stop after N periodic evaluations in a row without an improvement of --best-metric; 0: never stop early",
     )
     p.add_argument(
         "--early-stop-min-delta",

@@ -25,7 +25,7 @@ SHELL_BLOCK = re.compile(r"```(?:bash|console|sh|shell)\n(.*?)```", re.S)
 INLINE = re.compile(r"`((?:sb3-vlog|python) [^`]+)`")
 PLACEHOLDER = re.compile(r"\.\.\.|\[|\b[A-Z]{2,}(?:_[A-Z]+)*\b")
 # shell variables of the docs' loops: a value of the right kind for the option they stand for
-VARIABLES = {"algo": "vlog", "seed": "0", "steps": "1000", "i": "1", "game": "Breakout", "(PY)": "python"}
+VARIABLES = {"algo": "vlog", "objective": "bc", "seed": "0", "steps": "1000", "i": "1", "game": "Breakout", "(PY)": "python"}
 COMMAND = re.compile(r"^(?:sb3-vlog|python3? \S+\.py)(?:\s|$)")
 
 

@@ -339,31 +339,51 @@ def _add_train(sub: Any) -> None:
         "The paper's defaults "
         f"({', '.join(f'{k}={v}' for k, v in OFFLINE_HYPERPARAMS.items())}, MahjongCNN, hidden 1024) are overridden "
         "with --hp. Writes config.json, tb/ (TensorBoard and progress.csv), checkpoints/, model.zip and result.json "
-        "(held-out accuracy) into --out; an existing run there is refused unless --overwrite. A NaN/inf loss, KL or "
-        "beta stops the run with an error (exit status 2).",
+        "(held-out accuracy) into --out; an existing run there is refused unless --overwrite. A run started with "
+        "--checkpoint-freq continues after an interruption with --resume DIR (its own settings, the same minibatches "
+        "as in one go). A NaN/inf loss, KL or beta stops the run with an error (exit status 2).",
         examples=[
             "sb3-vlog mahjong train --dataset data/tenhou --algo vlog --objective cql --steps 2000000 --out runs/vlog-cql",
             "sb3-vlog mahjong train --dataset data/tenhou --algo baseline --objective bc --steps 100000 --out runs/bc "
             "--hp batch_size=256",
             "sb3-vlog mahjong train --dataset data/tenhou --algo opd --objective cql --steps 2000000 --out runs/opd "
             "--teacher runs/oracle-cql/model.zip",
+            "sb3-vlog mahjong train --dataset data/tenhou --algo vlog --objective bc --steps 20000 --eval-freq 1000 "
+            "--checkpoint-freq 1000 --out runs/vlog-bc",
+            "sb3-vlog mahjong train --resume runs/vlog-bc      # after an interruption: on from its last checkpoint",
         ],
         notes=EXIT_NOTES,
     )
     names = offline_method_names()
-    p.add_argument("--dataset", required=True, metavar="DIR", help="dataset directory (sb3-vlog mahjong build-dataset)")
+    p.add_argument(
+        "--dataset",
+        default=None,
+        metavar="DIR",
+        help="dataset directory (sb3-vlog mahjong build-dataset); with --resume only when it has moved since the run began",
+    )
     p.add_argument(
         "--algo",
-        required=True,
+        default=None,
         metavar="ALGO",
         type=method_name(offline_method_names, what="offline method"),
-        help=f"the method, one of: {', '.join(names)}",
+        help=f"the method, one of: {', '.join(names)} (needed unless --resume)",
     )
-    p.add_argument("--objective", required=True, choices=["cql", "bc"], help="cql (all methods) or bc (not opd)")
-    p.add_argument("--steps", type=int, required=True, help="gradient steps (the paper: 2,000,000)")
     p.add_argument(
-        "--out", required=True, metavar="DIR", help="run directory (refused when it holds a run, unless --overwrite)"
+        "--objective", default=None, choices=["cql", "bc"], help="cql (all methods) or bc (not opd) (needed unless --resume)"
     )
+    p.add_argument("--steps", type=int, default=None, help="gradient steps (the paper: 2,000,000) (needed unless --resume)")
+    p.add_argument(
+        "--out", default=None, metavar="DIR", help="run directory (refused when it holds a run, unless --overwrite)"
+    )
+    p.add_argument(
+        "--resume",
+        nargs="+",
+        default=None,
+        metavar="DIR",
+        help="continue interrupted runs (started with --checkpoint-freq) from their last checkpoint, one after another, "
+        "each with its own settings: run directories, or a parent of several",
+    )
+    _add_trust_module(p)
     p.add_argument("--overwrite", action="store_true", help="replace the run in --out (only its files)")
     p.add_argument("--verify", action="store_true", help="check the dataset's checksums before training")
     p.add_argument("--teacher", default=None, metavar="PATH", help="a trained OracleDQN model .zip (opd only)")
@@ -429,13 +449,111 @@ def _add_train(sub: Any) -> None:
     add_threads(p, what="the training")
     add_progress(p, True)
     add_verbose(p)
+    # what a --resume compares the given flags with (a flag left at its default changes nothing)
+    p.set_defaults(train_flag_defaults={attr: p.get_default(attr) for attr in RESUME_FLAGS})
     set_command(p, _run_train)
+
+
+RESUME_FLAGS: dict[str, tuple[str, str, Callable[[Any], Any]]] = {
+    "algo": ("--algo", "algo", lambda v: v),
+    "objective": ("--objective", "objective", lambda v: v),
+    "steps": ("--steps", "steps", lambda v: v),
+    "teacher": ("--teacher", "teacher", lambda v: v),
+    "seed": ("--seed", "seed", lambda v: v),
+    "reward_scale": ("--reward-scale", "reward_scale", lambda v: v),
+    "no_augment": ("--no-augment", "augment", lambda v: not v),
+    "log_interval": ("--log-interval", "log_interval", lambda v: v),
+    "eval_freq": ("--eval-freq", "eval_freq", lambda v: v),
+    "eval_records": ("--eval-records", "eval_max_records", lambda v: None if v == 0 else v),
+    "eval_batch_size": ("--eval-batch-size", "eval_batch_size", lambda v: v),
+    "best_metric": ("--best-metric", "best_metric", lambda v: None if v == "none" else v),
+    "early_stop_patience": ("--early-stop-patience", "early_stop_patience", lambda v: v),
+    "early_stop_min_delta": ("--early-stop-min-delta", "early_stop_min_delta", lambda v: v),
+    "checkpoint_freq": ("--checkpoint-freq", "checkpoint_freq", lambda v: v),
+}
+"""The ``mahjong train`` flags that set a run (attribute: flag, ``config.json`` entry, flag value -> entry)."""
+
+
+def _offline_runs_to_resume(given: list[str]) -> list[Path]:
+    """The unfinished offline runs (``config.json`` without ``result.json``) at or below the ``--resume`` paths."""
+    dirs: list[Path] = []
+    for path in map(Path, given):
+        found = [path] if (path / "config.json").is_file() else sorted(p.parent for p in path.rglob("config.json"))
+        if not found:
+            raise FileNotFoundError(f"--resume {path}: no run directory (config.json) there or below.")
+        dirs += [d for d in found if not (d / "result.json").is_file()]
+    if not dirs:
+        raise ValueError(f"--resume {' '.join(given)}: every run there has already finished (result.json).")
+    return dirs
+
+
+def _resume_train(args: argparse.Namespace, parser_defaults: dict[str, Any]) -> int:
+    """``mahjong train --resume``: every run checked before any starts, then each continued in turn."""
+    import json
+
+    from sb3_vlog.offline.checkpoint import load_offline_checkpoint_state
+    from sb3_vlog.offline.run import resume_offline
+
+    if args.overwrite or args.out is not None or args.hp:
+        raise ValueError(
+            "--resume continues runs with their own settings: leave out --overwrite, --out and --hp (start a new run "
+            "with another --out to change them)."
+        )
+    dirs = _offline_runs_to_resume(args.resume)
+    trusted = tuple(args.trust_module)
+    for d in dirs:
+        config = json.loads((d / "config.json").read_text())
+        diffs = [
+            f"{flag}: the run has {config.get(key)!r}, given {to_config(getattr(args, attr))!r}"
+            for attr, (flag, key, to_config) in RESUME_FLAGS.items()
+            if getattr(args, attr) != parser_defaults.get(attr) and to_config(getattr(args, attr)) != config.get(key)
+        ]
+        if diffs:
+            raise ValueError(
+                f"--resume {d}: a resume continues the run with its own settings, and these flags would change them: "
+                f"{'; '.join(diffs)}. Leave them out, or start a new run with another --out."
+            )
+        load_offline_checkpoint_state(d, trusted)  # no checkpoint, or a damaged one, is named before any run starts
+    set_threads(args.threads)
+    for d in dirs:
+        print(f"resuming {d}")
+        result = resume_offline(
+            d,
+            dataset=args.dataset,
+            device=args.device,
+            progress_bar=args.progress,
+            verbose=args.verbose,
+            verify=args.verify,
+            trusted_modules=trusted,
+        )
+        _print_train_result(str(Path(d).name), result, d)
+    return 0
 
 
 def _run_train(args: argparse.Namespace) -> int:
     from sb3_vlog.common.settings import parse_assignments
-    from sb3_vlog.offline import AccuracyReport, format_accuracy, run_offline
+    from sb3_vlog.offline import run_offline
 
+    if args.resume is not None:
+        return _resume_train(args, args.train_flag_defaults)
+    missing = [
+        flag
+        for flag, value in (
+            ("--dataset", args.dataset),
+            ("--algo", args.algo),
+            ("--objective", args.objective),
+            ("--steps", args.steps),
+            ("--out", args.out),
+        )
+        if value is None
+    ]
+    if missing:
+        raise ValueError(
+            f"{', '.join(missing)} {'is' if len(missing) == 1 else 'are'} required (or --resume DIR to "
+            "continue an interrupted run)."
+        )
+    if args.trust_module:
+        raise ValueError("--trust-module is for --resume (the modules a checkpoint may name): a new run reads none.")
     set_threads(args.threads)
     result = run_offline(
         args.dataset,
@@ -462,8 +580,15 @@ def _run_train(args: argparse.Namespace) -> int:
         overwrite=args.overwrite,
         verify=args.verify,
     )
+    _print_train_result(f"{args.algo} {args.objective}", result, Path(args.out))
+    return 0
+
+
+def _print_train_result(name: str, result: Any, out: Path) -> None:
+    from sb3_vlog.offline import AccuracyReport, format_accuracy
+
     stats = ", ".join(f"{k} {v:.4g}" for k, v in result.final_stats.items())
-    print(f"{args.algo} {args.objective}: {result.steps} gradient steps in {result.wall_time_s:.0f} s; last {stats}")
+    print(f"{name}: {result.steps} gradient steps in {result.wall_time_s:.0f} s; last {stats}")
     if result.stopped_early:
         print(f"stopped early after {result.steps} of {result.requested_steps} gradient steps (--early-stop-patience)")
     if result.accuracy is not None:
@@ -477,8 +602,7 @@ def _run_train(args: argparse.Namespace) -> int:
         )
         if best["accuracy"] is not None and best["step"] != result.steps:
             print(format_accuracy(AccuracyReport.from_dict(best["accuracy"])))
-    print(f"written to {Path(args.out).resolve()} (model.zip, tb/, result.json, evaluations.csv)")
-    return 0
+    print(f"written to {out.resolve()} (model.zip, tb/, result.json, evaluations.csv)")
 
 
 def _add_accuracy(sub: Any) -> None:

@@ -29,7 +29,7 @@ import shutil
 import time
 import warnings
 import zipfile
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from pathlib import Path
 from typing import Any
 
@@ -142,32 +142,51 @@ class RunCheckpoint(BaseCallback):
         """Write a checkpoint now; returns its directory."""
         model = self.model
         monitor = training_monitor(model)
-        final = self.run_dir / CHECKPOINT_DIR
-        tmp = self.run_dir / CHECKPOINT_TMP_DIR
-        shutil.rmtree(tmp, ignore_errors=True)
-        tmp.mkdir(parents=True)
-        model.save(tmp / "model.zip")
-        if isinstance(model, OffPolicyAlgorithm):
-            model.save_replay_buffer(tmp / "replay_buffer.pkl")
-        state = {
-            "rng": rng_state(model),
-            "env": cloudpickle.dumps(monitor.env),
-            "monitor": {name: getattr(monitor, name) for name in MONITOR_STATE},
-            "monitor_rows": len(monitor.episode_returns),
-            "evaluation": self.evaluation.state(),
-            "next_checkpoint": max(self.next_checkpoint, self.num_timesteps + self.every),
-            "num_timesteps": self.num_timesteps,
-            "wall_time_s": self.wall_time_s(),
-        }
-        with open(tmp / "state.pkl", "wb") as f:
-            pickle.dump(state, f)
-        old = self.run_dir / CHECKPOINT_OLD_DIR
-        shutil.rmtree(old, ignore_errors=True)
-        if final.exists():
-            final.rename(old)
-        tmp.rename(final)
-        shutil.rmtree(old, ignore_errors=True)
-        return final
+
+        def write(tmp: Path) -> dict[str, Any]:
+            model.save(tmp / "model.zip")
+            if isinstance(model, OffPolicyAlgorithm):
+                model.save_replay_buffer(tmp / "replay_buffer.pkl")
+            return {
+                "rng": rng_state(model),
+                "env": cloudpickle.dumps(monitor.env),
+                "monitor": {name: getattr(monitor, name) for name in MONITOR_STATE},
+                "monitor_rows": len(monitor.episode_returns),
+                "evaluation": self.evaluation.state(),
+                "next_checkpoint": max(self.next_checkpoint, self.num_timesteps + self.every),
+                "num_timesteps": self.num_timesteps,
+                "wall_time_s": self.wall_time_s(),
+            }
+
+        return write_checkpoint_dir(self.run_dir, write)
+
+
+def write_checkpoint_dir(run_dir: str | Path, write: Callable[[Path], dict[str, Any]]) -> Path:
+    """
+    Write a run's checkpoint so that a kill at any moment leaves a complete one: ``write`` fills a
+    fresh ``checkpoint.tmp/`` and returns the state, pickled last as ``state.pkl``; the new
+    directory then replaces ``checkpoint/`` by two renames (:func:`finish_interrupted_swap` repairs
+    a kill between them).
+
+    :param run_dir: the run directory
+    :param write: writes the checkpoint's files into the folder it is given and returns ``state.pkl``'s content
+    :return: the checkpoint directory
+    """
+    run_dir = Path(run_dir)
+    final = run_dir / CHECKPOINT_DIR
+    tmp = run_dir / CHECKPOINT_TMP_DIR
+    shutil.rmtree(tmp, ignore_errors=True)
+    tmp.mkdir(parents=True)
+    state = write(tmp)
+    with open(tmp / "state.pkl", "wb") as f:
+        pickle.dump(state, f)
+    old = run_dir / CHECKPOINT_OLD_DIR
+    shutil.rmtree(old, ignore_errors=True)
+    if final.exists():
+        final.rename(old)
+    tmp.rename(final)
+    shutil.rmtree(old, ignore_errors=True)
+    return final
 
 
 def checkpoint_state_path(run_dir: str | Path) -> Path:

@@ -14,7 +14,7 @@ from sb3_vlog.offline.models import (
     offline_hyperparams,
 )
 from sb3_vlog.offline.objectives import BCObjective, CQLObjective, OfflineObjective, cql_term, make_objective
-from sb3_vlog.offline.run import run_offline
+from sb3_vlog.offline.run import resume_offline, run_offline
 from sb3_vlog.offline.trainer import OfflineTrainer, OfflineTrainResult, train_offline
 
 __all__ = [
@@ -33,6 +33,7 @@ __all__ = [
     "make_objective",
     "make_offline_model",
     "offline_hyperparams",
+    "resume_offline",
     "run_offline",
     "train_offline",
 ]

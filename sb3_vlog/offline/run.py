@@ -31,6 +31,9 @@ RUN_ENTRIES = (
     "evaluations.png",
     "tb",
     "checkpoints",
+    "checkpoint",
+    "checkpoint.tmp",
+    "checkpoint.old",
 )
 """What an offline run writes into its directory; ``overwrite=True`` removes these, and only these."""
 
@@ -152,7 +155,8 @@ def run_offline(
         ``best_model.zip``; ``None``: none (see :mod:`sb3_vlog.offline.selection`)
     :param early_stop_patience: stop after this many evaluations without improvement (0: never)
     :param early_stop_min_delta: the improvement of ``best_metric`` that resets the patience
-    :param checkpoint_freq: gradient steps between checkpoints (0: none)
+    :param checkpoint_freq: gradient steps between checkpoints (0: none); a run with checkpoints
+        can be continued after an interruption with :func:`resume_offline`
     :param progress_bar: show a progress bar
     :param verbose: 1 prints the logged scalars
     :param overwrite: replace a run already in ``out_dir`` (only its files); without it such a run is refused
@@ -190,11 +194,14 @@ def run_offline(
         "dataset_records": {"train": ds.n_records("train"), "validation": ds.n_records("validation")},
         "reward_scale": ds.reward_scale,
         "augment": augment,
+        "log_interval": log_interval,
         "eval_freq": eval_freq,
         "eval_max_records": eval_max_records,
+        "eval_batch_size": eval_batch_size,
         "best_metric": best_metric,
         "early_stop_patience": early_stop_patience,
         "early_stop_min_delta": early_stop_min_delta,
+        "checkpoint_freq": checkpoint_freq,
         "seed": seed,
         "teacher": None if teacher is None else str(teacher),
         "sb3_vlog_version": __version__,
@@ -224,3 +231,108 @@ def run_offline(
         verbose=verbose,
     )
     return trainer.train(steps)
+
+
+RESUME_CONFIG_KEYS = (
+    "algo",
+    "objective",
+    "dataset",
+    "reward_scale",
+    "augment",
+    "log_interval",
+    "eval_freq",
+    "eval_max_records",
+    "eval_batch_size",
+    "best_metric",
+    "early_stop_patience",
+    "early_stop_min_delta",
+    "checkpoint_freq",
+    "seed",
+    "teacher",
+)
+"""The entries of an offline run's ``config.json`` that :func:`resume_offline` rebuilds the run from."""
+
+
+def resume_offline(
+    out_dir: str | os.PathLike[str],
+    dataset: str | os.PathLike[str] | None = None,
+    device: str = "auto",
+    progress_bar: bool = True,
+    verbose: int = 0,
+    verify: bool = False,
+    trusted_modules: tuple[str, ...] = (),
+) -> OfflineTrainResult:
+    """
+    Continue an offline run from its last checkpoint (a run started with ``checkpoint_freq > 0``)
+    to the gradient steps it was asked for, with the settings of its ``config.json``.
+
+    The resumed run draws the same minibatches, augmentations and latent noise as the run would
+    have drawn in one go (:mod:`sb3_vlog.offline.checkpoint`): the steps after the checkpoint are
+    done again, and the curve, the best model and the checkpoints after it are rewritten.
+
+    :param out_dir: the run directory
+    :param dataset: the dataset directory, when it has moved since the run started (default: the
+        one in ``config.json``); it must hold the same records
+    :param device: torch device
+    :param progress_bar: show a progress bar
+    :param verbose: 1 prints the logged scalars
+    :param verify: check the dataset's checksums first
+    :param trusted_modules: modules outside sb3_vlog whose classes the checkpoint may name
+    :raises FileNotFoundError: no ``config.json`` or no checkpoint in ``out_dir``
+    :raises FileExistsError: the run has finished (its ``result.json`` is written)
+    :raises ValueError: a damaged checkpoint, a config without what a resume needs, or a dataset
+        whose record counts differ from the run's
+    """
+    from sb3_vlog.offline.checkpoint import CHECKPOINT_MODEL, checkpoint_dir, load_offline_checkpoint_state
+    from sb3_vlog.offline.models import load_model
+
+    out = Path(out_dir)
+    config_path = out / "config.json"
+    if not config_path.is_file():
+        raise FileNotFoundError(f"{out} holds no offline run ({config_path} is missing); start it with run_offline.")
+    if (out / "result.json").is_file():
+        raise FileExistsError(f"the run in {out} has finished (result.json is written); there is nothing to resume.")
+    config = json.loads(config_path.read_text())
+    missing = [key for key in (*RESUME_CONFIG_KEYS, "steps") if key not in config]
+    if missing:
+        raise ValueError(f"{config_path} lacks {missing}: it was written by an sb3_vlog without offline resume.")
+    state = load_offline_checkpoint_state(out, trusted_modules)
+    ds = MahjongDataset(
+        dataset if dataset is not None else config["dataset"],
+        device=get_device(device),
+        reward_scale=config["reward_scale"],
+        seed=config["seed"],
+        verify=verify,
+    )
+    records = {"train": ds.n_records("train"), "validation": ds.n_records("validation")}
+    if "dataset_records" in config and records != config["dataset_records"]:
+        raise ValueError(
+            f"the dataset {ds.path} has {records} records, the run was trained on {config['dataset_records']}: "
+            "pass the run's own dataset (dataset=..., --dataset)."
+        )
+    model = load_model(checkpoint_dir(out) / CHECKPOINT_MODEL, device=device, trusted_modules=trusted_modules, safe=True)
+    if config["teacher"] is not None:
+        model.set_teacher(config["teacher"])  # type: ignore[attr-defined]
+    objective_obj = make_objective(
+        config["objective"], **{key: config[key] for key in OBJECTIVE_KEYS[config["objective"]] if key in config}
+    )
+    trainer = OfflineTrainer(
+        model,
+        ds,
+        objective_obj,
+        augment=config["augment"],
+        log_interval=config["log_interval"],
+        eval_freq=config["eval_freq"],
+        eval_max_records=config["eval_max_records"],
+        eval_batch_size=config["eval_batch_size"],
+        best_metric=config["best_metric"],
+        early_stop_patience=config["early_stop_patience"],
+        early_stop_min_delta=config["early_stop_min_delta"],
+        checkpoint_freq=config["checkpoint_freq"],
+        out_dir=out,
+        tb_log_name=f"{config['algo']}_{objective_obj.name}",
+        progress_bar=progress_bar,
+        verbose=verbose,
+    )
+    trainer.restore(state)
+    return trainer.train(int(state["requested_steps"]))

@@ -20,6 +20,8 @@ A run directory holds::
     config.json        what was run (method, objective, steps, dataset, hyperparameters)
     tb/<name>_<i>/     TensorBoard logs (train/*, eval/*) and progress.csv, the same scalars as CSV
     checkpoints/       model_<step>_steps.zip every checkpoint_freq steps
+    checkpoint/        the latest of them with the random states, the selection and the curve, to
+                       resume from (sb3_vlog.offline.checkpoint)
     evaluations.csv    one row per evaluation: step, records, loss and its terms, accuracy per type
     evaluations.png    the validation loss and accuracy curves (needs matplotlib)
     best_model.zip     the model of the best evaluation by best_metric (with eval_freq > 0)
@@ -32,6 +34,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import sys
 import time
 import warnings
@@ -48,8 +51,10 @@ from sb3_vlog.common.base import GuidedDQNBase
 from sb3_vlog.common.buffers import OracleReplayBufferSamples
 from sb3_vlog.common.guards import check_finite_logs
 from sb3_vlog.common.subnormals import flush_subnormals
+from sb3_vlog.experiments.checkpoint import rng_state, set_rng_state, write_checkpoint_dir
 from sb3_vlog.mahjong.dataset import MahjongDataset
 from sb3_vlog.offline.accuracy import AccuracyReport, evaluate_accuracy
+from sb3_vlog.offline.checkpoint import CHECKPOINT_MODEL, checkpoint_dir
 from sb3_vlog.offline.curves import CURVE_FILE, FIGURE_FILE, EvalPoint, plot_curves, write_curve
 from sb3_vlog.offline.objectives import OfflineObjective, make_objective
 from sb3_vlog.offline.selection import make_selection
@@ -116,7 +121,9 @@ class OfflineTrainer:
     :param early_stop_patience: stop after this many periodic evaluations in a row without an
         improvement of ``best_metric`` (0: never; needs ``eval_freq > 0`` and a ``best_metric``)
     :param early_stop_min_delta: the improvement that resets the patience
-    :param checkpoint_freq: gradient steps between checkpoints in ``out_dir/checkpoints`` (0: none)
+    :param checkpoint_freq: gradient steps between checkpoints (0: none): the model as
+        ``out_dir/checkpoints/model_<step>_steps.zip``, and ``out_dir/checkpoint/`` to resume from
+        (:meth:`restore`, :func:`~sb3_vlog.offline.run.resume_offline`)
     :param out_dir: the run directory (``None``: nothing written, logs to stdout only when ``verbose``)
     :param tb_log_name: name of the TensorBoard run under ``out_dir/tb``
     :param progress_bar: show a tqdm progress bar
@@ -175,7 +182,10 @@ class OfflineTrainer:
         self.progress_bar = progress_bar
         self.verbose = verbose
         self.n_steps = 0
-        """Gradient steps done by this trainer."""
+        """Gradient steps done by this trainer (and, after :meth:`restore`, by the run it resumes)."""
+        self.earlier_wall_s = 0.0
+        """Seconds the run trained before the checkpoint it resumed from (0 for a fresh run)."""
+        self._session_start = time.perf_counter()
         self.evaluations: list[tuple[int, float]] = []
         self.curve: list[EvalPoint] = []
         """The evaluations of the validation curve, in order."""
@@ -238,16 +248,24 @@ class OfflineTrainer:
             return self._train(n_steps)
 
     def _train(self, n_steps: int) -> OfflineTrainResult:
-        start = time.perf_counter()
+        if self.n_steps >= n_steps:
+            raise ValueError(
+                f"the run has done {self.n_steps} gradient steps already, not fewer than the {n_steps} asked for."
+            )
+        self._session_start = time.perf_counter()
         model = self.model
         logs: dict[str, list[th.Tensor]] = {}
         stats: dict[str, float] = {}
         stopped_early = False
-        done = 0
+        done = self.n_steps  # 0, or the step of the checkpoint this run resumed from
         bar = tqdm(
-            total=n_steps, desc=f"{type(model).__name__} {self.objective.name}", unit="step", disable=not self.progress_bar
+            total=n_steps,
+            initial=done,
+            desc=f"{type(model).__name__} {self.objective.name}",
+            unit="step",
+            disable=not self.progress_bar,
         )
-        for step in range(n_steps):
+        for step in range(done, n_steps):
             for name, value in self.gradient_step(1.0 - step / n_steps).items():
                 logs.setdefault(name, []).append(value)
             done = step + 1
@@ -259,6 +277,8 @@ class OfflineTrainer:
             if self.checkpoint_freq and done % self.checkpoint_freq == 0 and self.out_dir is not None:
                 (self.out_dir / "checkpoints").mkdir(parents=True, exist_ok=True)
                 model.save(self.out_dir / "checkpoints" / f"model_{model._n_updates}_steps.zip")
+                if done < n_steps and not stopped_early:
+                    self.save_checkpoint(n_steps)
             bar.update(1)
             if stopped_early:
                 if logs:
@@ -272,7 +292,7 @@ class OfflineTrainer:
         best = self._best_summary(report)
         result = OfflineTrainResult(
             steps=done,
-            wall_time_s=time.perf_counter() - start,
+            wall_time_s=self.wall_time_s(),
             final_stats=stats,
             evaluations=list(self.evaluations),
             accuracy=report.to_dict() if report is not None else None,
@@ -287,6 +307,88 @@ class OfflineTrainer:
             self._write_figure()
             (self.out_dir / "result.json").write_text(json.dumps(asdict(result), indent=2))
         return result
+
+    # ------------------------------------------------------------------ checkpoints
+    def wall_time_s(self) -> float:
+        """Seconds the run has trained: before the checkpoint it resumed from, and in this session so far."""
+        return self.earlier_wall_s + time.perf_counter() - self._session_start
+
+    def state(self, requested_steps: int) -> dict[str, Any]:
+        """
+        Everything the rest of the run depends on besides the model (a checkpoint's ``state.pkl``).
+
+        :param requested_steps: the gradient steps the run was asked for (its learning-rate schedule's horizon)
+        """
+        sel = self.selection
+        return {
+            "step": self.n_steps,
+            "requested_steps": requested_steps,
+            "rng": rng_state(self.model),
+            "dataset_rng": self.dataset.rng.bit_generator.state,
+            "selection": None
+            if sel is None
+            else {"best_value": sel.best_value, "best_step": sel.best_step, "since_best": sel.since_best},
+            "curve": [asdict(p) for p in self.curve],
+            "wall_time_s": self.wall_time_s(),
+        }
+
+    def save_checkpoint(self, requested_steps: int) -> Path:
+        """
+        Write ``out_dir/checkpoint/`` (the model, the best model so far and :meth:`state`); the
+        previous one is replaced only once the new one is complete.
+
+        :param requested_steps: the gradient steps the run was asked for
+        :return: the checkpoint directory
+        """
+        if self.out_dir is None:
+            raise ValueError("a checkpoint needs the trainer's out_dir.")
+        out_dir = self.out_dir
+
+        def write(tmp: Path) -> dict[str, Any]:
+            self.model.save(tmp / CHECKPOINT_MODEL)
+            if (out_dir / BEST_MODEL_FILE).is_file():
+                shutil.copy2(out_dir / BEST_MODEL_FILE, tmp / BEST_MODEL_FILE)
+            return self.state(requested_steps)
+
+        return write_checkpoint_dir(out_dir, write)
+
+    def restore(self, state: dict[str, Any]) -> None:
+        """
+        Continue a run from its checkpoint: the step, the random states, the selection and the
+        curve of ``state`` (:func:`~sb3_vlog.offline.checkpoint.load_offline_checkpoint_state`); the
+        model must be the checkpoint's. The best model and ``evaluations.csv`` in ``out_dir`` are
+        put back as they were at the checkpoint.
+
+        :raises ValueError: when the model's update count is not the checkpoint's step, or the
+            checkpoint has a selection and this trainer none (or the other way round)
+        """
+        step = int(state["step"])
+        if self.model._n_updates != step:
+            raise ValueError(
+                f"the model has done {self.model._n_updates} gradient steps, the checkpoint {step}: resume with the "
+                "checkpoint's own model.zip."
+            )
+        if (state["selection"] is None) != (self.selection is None):
+            raise ValueError("the checkpoint's model selection (best_metric) differs from this trainer's.")
+        self.n_steps = step
+        set_rng_state(self.model, state["rng"])
+        self.dataset.rng.bit_generator.state = state["dataset_rng"]
+        if self.selection is not None:
+            for name, value in state["selection"].items():
+                setattr(self.selection, name, value)
+        self.curve = [EvalPoint(**point) for point in state["curve"]]
+        self.evaluations = [(p.step, p.accuracy) for p in self.curve]
+        self.earlier_wall_s = float(state["wall_time_s"])
+        if self.out_dir is not None:
+            saved_best = checkpoint_dir(self.out_dir) / BEST_MODEL_FILE
+            if saved_best.is_file():
+                shutil.copy2(saved_best, self.out_dir / BEST_MODEL_FILE)
+            else:
+                (self.out_dir / BEST_MODEL_FILE).unlink(missing_ok=True)
+            if self.curve:
+                write_curve(self.curve, self.out_dir / CURVE_FILE)
+            else:
+                (self.out_dir / CURVE_FILE).unlink(missing_ok=True)
 
     def _periodic_evaluation(self) -> bool:
         """

@@ -16,9 +16,10 @@ A resumed run draws the same minibatches, augmentations and latent noise as one 
 so its parameters, curve and best model are the same (pinned by the tests on the CPU). Its
 TensorBoard scalars go to a new ``tb/<name>_<i>`` folder, as SB3's do when ``learn`` is called again.
 
-A new checkpoint is written beside the old one and swapped in only once complete
-(:func:`~sb3_vlog.experiments.checkpoint.write_checkpoint_dir`); a resume reads ``state.pkl``
-and the models without running code from them (:mod:`sb3_vlog.common.safe_load`).
+A new checkpoint is written beside the old one and swapped in only once complete (by
+``write_checkpoint_dir`` of ``sb3_vlog.experiments.checkpoint``, as the online runs' checkpoints
+are); a resume reads ``state.pkl`` and the models without running code from them
+(:mod:`sb3_vlog.common.safe_load`).
 """
 
 from __future__ import annotations

@@ -46,7 +46,16 @@ from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import NamedTuple
 
-from sb3_vlog.commands.parsing import CommandParser, add_seeds
+from sb3_vlog.commands.parsing import (
+    CommandParser,
+    SeedsAction,
+    add_device,
+    add_jobs,
+    add_seeds,
+    add_threads,
+    positive_int,
+    seed_list,
+)
 
 DEFAULT_HP = ("batch_size=256", "policy_kwargs.hidden_size=512")
 """The study's size (docs/mahjong.md, "The budget of the Table 1 runs"): half the paper's width, a quarter of its batch."""
@@ -210,32 +219,49 @@ def tables(args: argparse.Namespace, runs: list[Run]) -> list[str]:
     return failures
 
 
-def main(argv: list[str] | None = None) -> int:
+def build_parser() -> argparse.ArgumentParser:
     parser = CommandParser(
         prog="python benchmarks/mahjong_tables.py",
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    parser.add_argument("--dataset", type=Path, required=True, help="dataset directory (sb3-vlog mahjong build-dataset)")
-    parser.add_argument("--out", type=Path, required=True, help="directory of the runs, the logs and the tables")
+    parser.add_argument("--dataset", type=Path, required=True, metavar="DIR", help="dataset (sb3-vlog mahjong build-dataset)")
+    parser.add_argument(
+        "--out", type=Path, required=True, metavar="DIR", help="directory of the runs, the logs and the tables"
+    )
     parser.add_argument("--objectives", nargs="+", choices=["bc", "cql"], default=["bc", "cql"])
     add_seeds(parser, [0, 1, 2], what="seeds of VLOG and the Baseline")
     parser.add_argument(
-        "--oracle-seeds", nargs="+", type=int, default=[0], metavar="SEED", help="seeds of Oracle, Suphx-style and OPD-style"
+        "--oracle-seeds",
+        nargs="+",
+        type=seed_list,
+        action=SeedsAction,
+        default=[0],
+        metavar="SEED",
+        help="seeds of the Oracle, Suphx-style and OPD-style methods",
     )
-    parser.add_argument("--steps", type=int, default=20_000, help="gradient steps per run, the ceiling of early stopping")
-    parser.add_argument("--eval-freq", type=int, default=1000, help="gradient steps between evaluations and checkpoints")
+    parser.add_argument(
+        "--steps", type=positive_int, default=20_000, help="gradient steps per run, the ceiling of early stopping"
+    )
+    parser.add_argument(
+        "--eval-freq", type=positive_int, default=1000, help="gradient steps between evaluations and checkpoints"
+    )
     parser.add_argument("--eval-records", type=int, default=0, help="validation records per evaluation (0: all)")
-    parser.add_argument("--early-stop-patience", type=int, default=5, help="evaluations without improvement")
+    parser.add_argument("--early-stop-patience", type=int, default=5, help="evaluations without improvement (0: never stop)")
     parser.add_argument("--hp", nargs="*", default=list(DEFAULT_HP), metavar="KEY=VALUE", help="overrides of every run")
-    parser.add_argument("--device", default="cpu", help="torch device of the training")
-    parser.add_argument("--threads", type=int, default=1, help="torch threads per training process")
-    parser.add_argument("--jobs", type=int, default=2, help="training runs at a time, and arena processes")
-    parser.add_argument("--table1-deals", type=int, default=38, help="deals per Table 1 pairing (6 matches each)")
-    parser.add_argument("--table2-deals", type=int, default=84, help="deals per Table 2 table (24 matches each)")
-    parser.add_argument("--hands", type=int, default=8, help="hands per match (8 in the paper)")
+    add_device(parser, what="torch device of the training")
+    add_threads(parser, what="each training process")
+    add_jobs(parser, 2, what="training runs at a time, and arena processes")
+    parser.add_argument("--table1-deals", type=positive_int, default=38, help="deals per Table 1 pairing (6 matches each)")
+    parser.add_argument("--table2-deals", type=positive_int, default=84, help="deals per Table 2 table (24 matches each)")
+    parser.add_argument("--hands", type=positive_int, default=8, help="hands per match (8 in the paper)")
     parser.add_argument("--arena-seed", type=int, default=0, help="seed of the deals")
     parser.add_argument("--stage", choices=["all", "train", "tables"], default="all")
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
     args = parser.parse_args(argv)
     if not args.dataset.is_dir():
         parser.error(f"--dataset {args.dataset}: no such dataset directory (build it with sb3-vlog mahjong build-dataset)")

@@ -34,6 +34,7 @@ from sb3_vlog.commands.parsing import (
     add_threads,
     add_verbose,
     method_name,
+    runs_to_resume,
     set_command,
     set_threads,
 )
@@ -474,19 +475,6 @@ RESUME_FLAGS: dict[str, tuple[str, str, Callable[[Any], Any]]] = {
 """The ``mahjong train`` flags that set a run (attribute: flag, ``config.json`` entry, flag value -> entry)."""
 
 
-def _offline_runs_to_resume(given: list[str]) -> list[Path]:
-    """The unfinished offline runs (``config.json`` without ``result.json``) at or below the ``--resume`` paths."""
-    dirs: list[Path] = []
-    for path in map(Path, given):
-        found = [path] if (path / "config.json").is_file() else sorted(p.parent for p in path.rglob("config.json"))
-        if not found:
-            raise FileNotFoundError(f"--resume {path}: no run directory (config.json) there or below.")
-        dirs += [d for d in found if not (d / "result.json").is_file()]
-    if not dirs:
-        raise ValueError(f"--resume {' '.join(given)}: every run there has already finished (result.json).")
-    return dirs
-
-
 def _resume_train(args: argparse.Namespace, parser_defaults: dict[str, Any]) -> int:
     """``mahjong train --resume``: every run checked before any starts, then each continued in turn."""
     import json
@@ -499,7 +487,7 @@ def _resume_train(args: argparse.Namespace, parser_defaults: dict[str, Any]) -> 
             "--resume continues runs with their own settings: leave out --overwrite, --out and --hp (start a new run "
             "with another --out to change them)."
         )
-    dirs = _offline_runs_to_resume(args.resume)
+    dirs = runs_to_resume(args.resume)
     trusted = tuple(args.trust_module)
     for d in dirs:
         config = json.loads((d / "config.json").read_text())

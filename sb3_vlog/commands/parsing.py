@@ -18,6 +18,7 @@ import argparse
 import re
 import textwrap
 from collections.abc import Callable, Iterable, Sequence
+from pathlib import Path
 from typing import Any, NoReturn
 
 from sb3_vlog.commands.errors import EXIT_ERROR
@@ -305,3 +306,21 @@ def add_jobs(parser: argparse.ArgumentParser, default: int | None, what: str = "
     action = parser.add_argument("--jobs", type=positive_int, default=default, metavar="N", help=text)
     removed_option(parser, "--workers", "use --jobs N (parallel processes)")
     return action
+
+
+def runs_to_resume(given: Sequence[str]) -> list[Path]:
+    """
+    The unfinished runs (a ``config.json`` without ``result.json``) at or below the ``--resume`` paths.
+
+    :raises FileNotFoundError: a path holds no run directory
+    :raises ValueError: every run there has finished
+    """
+    dirs: list[Path] = []
+    for path in map(Path, given):
+        found = [path] if (path / "config.json").is_file() else sorted(p.parent for p in path.rglob("config.json"))
+        if not found:
+            raise FileNotFoundError(f"--resume {path}: no run directory (config.json) there or below.")
+        dirs += [d for d in found if not (d / "result.json").is_file()]
+    if not dirs:
+        raise ValueError(f"--resume {' '.join(map(str, given))}: every run there has already finished (result.json).")
+    return dirs

@@ -20,6 +20,7 @@ from sb3_vlog.commands.parsing import (
     add_verbose,
     method_name,
     positive_int,
+    runs_to_resume,
     set_command,
 )
 from sb3_vlog.common.settings import parse_assignments
@@ -368,14 +369,7 @@ def _resume_requests(args: argparse.Namespace) -> list[RunRequest]:
 
     if args.overwrite:
         raise ValueError("--resume continues runs and --overwrite replaces them: give one of them.")
-    dirs: list[Path] = []
-    for given in map(Path, args.resume):
-        found = [given] if (given / "config.json").is_file() else sorted(p.parent for p in given.rglob("config.json"))
-        if not found:
-            raise FileNotFoundError(f"--resume {given}: no run directory (config.json) there or below.")
-        dirs += [d for d in found if not (d / "result.json").is_file()]
-    if not dirs:
-        raise ValueError(f"--resume {' '.join(args.resume)}: every run there has already finished (result.json).")
+    dirs = runs_to_resume(args.resume)
     if args.steps is not None and args.steps < 1:
         raise ValueError(f"--steps must be >= 1 env step, got {args.steps}.")
     _check_arguments(0, args.device, "--seed")

@@ -227,20 +227,7 @@ def load_checkpoint_state(run_dir: str | Path, trusted_modules: Iterable[str] = 
     :raises ValueError: naming ``state.pkl`` if it is damaged or names something that is refused
     """
     path = checkpoint_state_path(run_dir)
-    if not has_checkpoint(run_dir):
-        raise FileNotFoundError(
-            f"{run_dir} has no checkpoint ({path} is missing): only runs started with checkpoints can be resumed."
-        )
-    try:
-        state = safe_load_pickle(path, trusted_modules)
-    except RefusedGlobalError as err:
-        raise ValueError(refused_message(str(path), err)) from None
-    except UNREADABLE as err:
-        raise ValueError(damaged_checkpoint_message(path, err)) from None
-    missing = [key for key in STATE_KEYS if not isinstance(state, dict) or key not in state]
-    if missing:
-        raise ValueError(damaged_checkpoint_message(path, f"it lacks {missing}"))
-    state = dict(state)
+    state = read_checkpoint_state(run_dir, STATE_KEYS, trusted_modules, "only runs started with checkpoints can be resumed")
     if isinstance(state["env"], bytes | bytearray):
         try:
             state["env"] = safe_unpickle(bytes(state["env"]), trusted_modules, checkpoint=True)
@@ -249,6 +236,39 @@ def load_checkpoint_state(run_dir: str | Path, trusted_modules: Iterable[str] = 
         except UNREADABLE as err:
             raise ValueError(damaged_checkpoint_message(path, f"its training env cannot be read: {err}")) from None
     return state
+
+
+def read_checkpoint_state(
+    run_dir: str | Path,
+    keys: Iterable[str],
+    trusted_modules: Iterable[str] = (),
+    no_checkpoint_hint: str = "",
+    lacks_hint: str = "",
+) -> dict[str, Any]:
+    """
+    A checkpoint's ``state.pkl``, read without running code from it, with the entries ``keys``.
+
+    :param run_dir: the run directory
+    :param keys: the entries the state must have
+    :param trusted_modules: modules outside sb3_vlog whose classes the file may name (``--trust-module``)
+    :param no_checkpoint_hint: what the error says when there is no checkpoint
+    :param lacks_hint: what the error adds when the state lacks an entry
+    :raises FileNotFoundError: the run has no checkpoint
+    :raises ValueError: naming ``state.pkl`` if it is damaged, lacks an entry or names something that is refused
+    """
+    path = checkpoint_state_path(run_dir)
+    if not has_checkpoint(run_dir):
+        raise FileNotFoundError(f"{run_dir} has no checkpoint ({path} is missing): {no_checkpoint_hint}.")
+    try:
+        state = safe_load_pickle(path, trusted_modules)
+    except RefusedGlobalError as err:
+        raise ValueError(refused_message(str(path), err)) from None
+    except UNREADABLE as err:
+        raise ValueError(damaged_checkpoint_message(path, err)) from None
+    missing = [key for key in keys if not isinstance(state, dict) or key not in state]
+    if missing:
+        raise ValueError(damaged_checkpoint_message(path, f"it lacks {missing}{lacks_hint}"))
+    return dict(state)
 
 
 STATE_KEYS = ("rng", "env", "monitor", "monitor_rows", "evaluation", "next_checkpoint", "num_timesteps")

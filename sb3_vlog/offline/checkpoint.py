@@ -28,14 +28,7 @@ from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
-from sb3_vlog.common.safe_load import RefusedGlobalError, refused_message, safe_load_pickle
-from sb3_vlog.experiments.checkpoint import (
-    CHECKPOINT_DIR,
-    UNREADABLE,
-    checkpoint_state_path,
-    damaged_checkpoint_message,
-    has_checkpoint,
-)
+from sb3_vlog.experiments.checkpoint import CHECKPOINT_DIR, read_checkpoint_state
 
 OFFLINE_STATE_KEYS = ("step", "requested_steps", "rng", "dataset_rng", "selection", "curve", "wall_time_s")
 """The entries of an offline checkpoint's ``state.pkl``."""
@@ -58,21 +51,10 @@ def load_offline_checkpoint_state(run_dir: str | Path, trusted_modules: Iterable
     :raises FileNotFoundError: the run has no checkpoint (it was started without ``checkpoint_freq``)
     :raises ValueError: naming ``state.pkl`` when it is damaged or is not an offline run's
     """
-    path = checkpoint_state_path(run_dir)
-    if not has_checkpoint(run_dir):
-        raise FileNotFoundError(
-            f"{run_dir} has no checkpoint ({path} is missing): only runs started with --checkpoint-freq "
-            "(checkpoint_freq > 0) can be resumed, from their last checkpoint."
-        )
-    try:
-        state = safe_load_pickle(path, trusted_modules)
-    except RefusedGlobalError as err:
-        raise ValueError(refused_message(str(path), err)) from None
-    except UNREADABLE as err:
-        raise ValueError(damaged_checkpoint_message(path, err)) from None
-    missing = [key for key in OFFLINE_STATE_KEYS if not isinstance(state, dict) or key not in state]
-    if missing:
-        raise ValueError(
-            damaged_checkpoint_message(path, f"it lacks {missing} (is it an online run's? resume it with sb3-vlog train)")
-        )
-    return dict(state)
+    return read_checkpoint_state(
+        run_dir,
+        OFFLINE_STATE_KEYS,
+        trusted_modules,
+        "only runs started with --checkpoint-freq (checkpoint_freq > 0) can be resumed, from their last checkpoint",
+        " (is it an online run's? resume it with sb3-vlog train)",
+    )

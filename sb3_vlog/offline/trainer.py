@@ -182,10 +182,14 @@ class OfflineTrainer:
         self.progress_bar = progress_bar
         self.verbose = verbose
         self.n_steps = 0
-        """Gradient steps done by this trainer (and, after :meth:`restore`, by the run it resumes)."""
+        """Gradient steps done by this trainer (after :meth:`restore`, counted from the checkpoint's step)."""
         self.earlier_wall_s = 0.0
         """Seconds the run trained before the checkpoint it resumed from (0 for a fresh run)."""
         self._session_start = time.perf_counter()
+        self._resumed_step: int | None = None
+        """Set by :meth:`restore`: the next :meth:`train` goes on from this step of its run."""
+        self._run_step = 0
+        """Gradient steps of the current :meth:`train` call's run (with those before its checkpoint)."""
         self.evaluations: list[tuple[int, float]] = []
         self.curve: list[EvalPoint] = []
         """The evaluations of the validation curve, in order."""
@@ -248,16 +252,19 @@ class OfflineTrainer:
             return self._train(n_steps)
 
     def _train(self, n_steps: int) -> OfflineTrainResult:
-        if self.n_steps >= n_steps:
-            raise ValueError(
-                f"the run has done {self.n_steps} gradient steps already, not fewer than the {n_steps} asked for."
-            )
+        done = 0  # of this call's n_steps; after restore(), the steps its run did before the checkpoint
+        if self._resumed_step is not None:
+            done, self._resumed_step = self._resumed_step, None
+            if done >= n_steps:
+                raise ValueError(f"the run has done {done} gradient steps already, not fewer than the {n_steps} asked for.")
+        else:
+            self.earlier_wall_s = 0.0
+        self._run_step = done
         self._session_start = time.perf_counter()
         model = self.model
         logs: dict[str, list[th.Tensor]] = {}
         stats: dict[str, float] = {}
         stopped_early = False
-        done = self.n_steps  # 0, or the step of the checkpoint this run resumed from
         bar = tqdm(
             total=n_steps,
             initial=done,
@@ -268,7 +275,7 @@ class OfflineTrainer:
         for step in range(done, n_steps):
             for name, value in self.gradient_step(1.0 - step / n_steps).items():
                 logs.setdefault(name, []).append(value)
-            done = step + 1
+            done = self._run_step = step + 1
             if done % self.log_interval == 0 or done == n_steps:
                 stats = self._dump(logs, bar)
                 logs = {}
@@ -321,7 +328,7 @@ class OfflineTrainer:
         """
         sel = self.selection
         return {
-            "step": self.n_steps,
+            "step": self._run_step,
             "requested_steps": requested_steps,
             "rng": rng_state(self.model),
             "dataset_rng": self.dataset.rng.bit_generator.state,
@@ -370,7 +377,8 @@ class OfflineTrainer:
             )
         if (state["selection"] is None) != (self.selection is None):
             raise ValueError("the checkpoint's model selection (best_metric) differs from this trainer's.")
-        self.n_steps = step
+        self.n_steps = self._run_step = step
+        self._resumed_step = step
         set_rng_state(self.model, state["rng"])
         self.dataset.rng.bit_generator.state = state["dataset_rng"]
         if self.selection is not None:

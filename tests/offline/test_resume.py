@@ -150,3 +150,13 @@ def test_cli_resume(
     # without --resume the run-defining flags are needed
     assert main(["mahjong", "train", "--dataset", str(selfplay_path), "--algo", "vlog"]) == 2
     assert "--objective, --steps, --out are required" in capsys.readouterr().err
+
+
+def test_train_again_does_more_steps(selfplay: Any, small: dict) -> None:
+    """Outside a resume, each train(n) call is n more gradient steps of the same model, as before checkpoints."""
+    from sb3_vlog.offline import make_offline_model
+
+    model = make_offline_model("baseline", selfplay.observation_space, selfplay.action_space, small, seed=0, device="cpu")
+    trainer = OfflineTrainer(model, selfplay, "bc", progress_bar=False, log_interval=1)
+    assert trainer.train(3).steps == 3
+    assert trainer.train(2).steps == 2 and model._n_updates == trainer.n_steps == 5

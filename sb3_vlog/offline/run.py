@@ -212,32 +212,10 @@ def run_offline(
         out.mkdir(parents=True, exist_ok=True)
         full = {**config, "hyperparams": offline_hyperparams(algo, algo_hp)}
         (out / "config.json").write_text(json.dumps(_jsonable(full), indent=2))
-    trainer = OfflineTrainer(
-        model,
-        ds,
-        objective_obj,
-        augment=augment,
-        log_interval=log_interval,
-        eval_freq=eval_freq,
-        eval_max_records=eval_max_records,
-        eval_batch_size=eval_batch_size,
-        best_metric=best_metric,
-        early_stop_patience=early_stop_patience,
-        early_stop_min_delta=early_stop_min_delta,
-        checkpoint_freq=checkpoint_freq,
-        out_dir=out,
-        tb_log_name=f"{algo}_{objective_obj.name}",
-        progress_bar=progress_bar,
-        verbose=verbose,
-    )
-    return trainer.train(steps)
+    return _trainer_of(config, model, ds, objective_obj, out, progress_bar, verbose).train(steps)
 
 
-RESUME_CONFIG_KEYS = (
-    "algo",
-    "objective",
-    "dataset",
-    "reward_scale",
+TRAINER_SETTINGS = (
     "augment",
     "log_interval",
     "eval_freq",
@@ -247,9 +225,33 @@ RESUME_CONFIG_KEYS = (
     "early_stop_patience",
     "early_stop_min_delta",
     "checkpoint_freq",
-    "seed",
-    "teacher",
 )
+"""The :class:`~sb3_vlog.offline.trainer.OfflineTrainer` settings a run's ``config.json`` holds."""
+
+
+def _trainer_of(
+    config: dict[str, Any],
+    model: Any,
+    dataset: MahjongDataset,
+    objective: Any,
+    out: Path | None,
+    progress_bar: bool,
+    verbose: int,
+) -> OfflineTrainer:
+    """The trainer of a run, with the settings of its config (a new run's, or a resumed run's ``config.json``)."""
+    return OfflineTrainer(
+        model,
+        dataset,
+        objective,
+        **{key: config[key] for key in TRAINER_SETTINGS},
+        out_dir=out,
+        tb_log_name=f"{config['algo']}_{objective.name}",
+        progress_bar=progress_bar,
+        verbose=verbose,
+    )
+
+
+RESUME_CONFIG_KEYS = ("algo", "objective", "dataset", "reward_scale", "seed", "teacher", *TRAINER_SETTINGS)
 """The entries of an offline run's ``config.json`` that :func:`resume_offline` rebuilds the run from."""
 
 
@@ -316,23 +318,6 @@ def resume_offline(
     objective_obj = make_objective(
         config["objective"], **{key: config[key] for key in OBJECTIVE_KEYS[config["objective"]] if key in config}
     )
-    trainer = OfflineTrainer(
-        model,
-        ds,
-        objective_obj,
-        augment=config["augment"],
-        log_interval=config["log_interval"],
-        eval_freq=config["eval_freq"],
-        eval_max_records=config["eval_max_records"],
-        eval_batch_size=config["eval_batch_size"],
-        best_metric=config["best_metric"],
-        early_stop_patience=config["early_stop_patience"],
-        early_stop_min_delta=config["early_stop_min_delta"],
-        checkpoint_freq=config["checkpoint_freq"],
-        out_dir=out,
-        tb_log_name=f"{config['algo']}_{objective_obj.name}",
-        progress_bar=progress_bar,
-        verbose=verbose,
-    )
+    trainer = _trainer_of(config, model, ds, objective_obj, out, progress_bar, verbose)
     trainer.restore(state)
     return trainer.train(int(state["requested_steps"]))

@@ -188,8 +188,6 @@ class OfflineTrainer:
         self._session_start = time.perf_counter()
         self._resumed_step: int | None = None
         """Set by :meth:`restore`: the next :meth:`train` goes on from this step of its run."""
-        self._run_step = 0
-        """Gradient steps of the current :meth:`train` call's run (with those before its checkpoint)."""
         self.evaluations: list[tuple[int, float]] = []
         self.curve: list[EvalPoint] = []
         """The evaluations of the validation curve, in order."""
@@ -259,7 +257,6 @@ class OfflineTrainer:
                 raise ValueError(f"the run has done {done} gradient steps already, not fewer than the {n_steps} asked for.")
         else:
             self.earlier_wall_s = 0.0
-        self._run_step = done
         self._session_start = time.perf_counter()
         model = self.model
         logs: dict[str, list[th.Tensor]] = {}
@@ -275,17 +272,18 @@ class OfflineTrainer:
         for step in range(done, n_steps):
             for name, value in self.gradient_step(1.0 - step / n_steps).items():
                 logs.setdefault(name, []).append(value)
-            done = self._run_step = step + 1
+            done = step + 1
             if done % self.log_interval == 0 or done == n_steps:
                 stats = self._dump(logs, bar)
                 logs = {}
             if self.eval_freq and (done % self.eval_freq == 0 or done == n_steps):
                 stopped_early = self._periodic_evaluation() and done < n_steps
             if self.checkpoint_freq and done % self.checkpoint_freq == 0 and self.out_dir is not None:
-                (self.out_dir / "checkpoints").mkdir(parents=True, exist_ok=True)
-                model.save(self.out_dir / "checkpoints" / f"model_{model._n_updates}_steps.zip")
+                snapshot = self.out_dir / "checkpoints" / f"model_{model._n_updates}_steps.zip"
+                snapshot.parent.mkdir(parents=True, exist_ok=True)
+                model.save(snapshot)
                 if done < n_steps and not stopped_early:
-                    self.save_checkpoint(n_steps)
+                    self.save_checkpoint(done, n_steps, saved_model=snapshot)
             bar.update(1)
             if stopped_early:
                 if logs:
@@ -320,15 +318,16 @@ class OfflineTrainer:
         """Seconds the run has trained: before the checkpoint it resumed from, and in this session so far."""
         return self.earlier_wall_s + time.perf_counter() - self._session_start
 
-    def state(self, requested_steps: int) -> dict[str, Any]:
+    def state(self, step: int, requested_steps: int) -> dict[str, Any]:
         """
         Everything the rest of the run depends on besides the model (a checkpoint's ``state.pkl``).
 
+        :param step: the gradient steps the run has done
         :param requested_steps: the gradient steps the run was asked for (its learning-rate schedule's horizon)
         """
         sel = self.selection
         return {
-            "step": self._run_step,
+            "step": step,
             "requested_steps": requested_steps,
             "rng": rng_state(self.model),
             "dataset_rng": self.dataset.rng.bit_generator.state,
@@ -339,12 +338,14 @@ class OfflineTrainer:
             "wall_time_s": self.wall_time_s(),
         }
 
-    def save_checkpoint(self, requested_steps: int) -> Path:
+    def save_checkpoint(self, step: int, requested_steps: int, saved_model: Path | None = None) -> Path:
         """
         Write ``out_dir/checkpoint/`` (the model, the best model so far and :meth:`state`); the
         previous one is replaced only once the new one is complete.
 
+        :param step: the gradient steps the run has done
         :param requested_steps: the gradient steps the run was asked for
+        :param saved_model: the model as just saved (``model.save``) at this step, copied instead of saved again
         :return: the checkpoint directory
         """
         if self.out_dir is None:
@@ -352,10 +353,13 @@ class OfflineTrainer:
         out_dir = self.out_dir
 
         def write(tmp: Path) -> dict[str, Any]:
-            self.model.save(tmp / CHECKPOINT_MODEL)
+            if saved_model is not None:
+                shutil.copy2(saved_model, tmp / CHECKPOINT_MODEL)
+            else:
+                self.model.save(tmp / CHECKPOINT_MODEL)
             if (out_dir / BEST_MODEL_FILE).is_file():
                 shutil.copy2(out_dir / BEST_MODEL_FILE, tmp / BEST_MODEL_FILE)
-            return self.state(requested_steps)
+            return self.state(step, requested_steps)
 
         return write_checkpoint_dir(out_dir, write)
 
@@ -377,8 +381,7 @@ class OfflineTrainer:
             )
         if (state["selection"] is None) != (self.selection is None):
             raise ValueError("the checkpoint's model selection (best_metric) differs from this trainer's.")
-        self.n_steps = self._run_step = step
-        self._resumed_step = step
+        self.n_steps = self._resumed_step = step
         set_rng_state(self.model, state["rng"])
         self.dataset.rng.bit_generator.state = state["dataset_rng"]
         if self.selection is not None:

@@ -1,7 +1,16 @@
-"""Test-suite settings: one torch thread (the suite runs on 2-core machines; threads only contend)."""
+"""Test-suite settings: one torch thread (the suite runs on 2-core machines; threads only contend).
+
+SB3's ``configure(None)`` (every ``learn()`` without TensorBoard) makes an empty ``SB3-<time>``
+folder in the system's temporary directory; the suite points ``SB3_LOGDIR`` at one folder per
+worker instead and removes it at the end, so a test run leaves no folders behind. The loggers the
+tests build write only to stdout there (SB3 passes its own formats), so nothing is shared.
+"""
 
 import importlib.util
-from collections.abc import Callable
+import os
+import shutil
+import tempfile
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from types import ModuleType
 
@@ -9,6 +18,9 @@ import pytest
 import torch as th
 
 th.set_num_threads(1)
+
+_SB3_LOGDIR = tempfile.mkdtemp(prefix="sb3_vlog_tests_sb3_logdir_")
+os.environ.setdefault("SB3_LOGDIR", _SB3_LOGDIR)
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -26,3 +38,10 @@ def _load_script(relative_path: str) -> ModuleType:
 def load_script() -> Callable[[str], ModuleType]:
     """Imports a script of the repository (``"benchmarks/maze.py"``) as a module, to call its functions."""
     return _load_script
+
+
+@pytest.fixture(scope="session", autouse=True)
+def _remove_sb3_logdir() -> Iterator[None]:
+    """Removes the folder SB3's default loggers were pointed at, once the worker's tests have run."""
+    yield
+    shutil.rmtree(_SB3_LOGDIR, ignore_errors=True)

@@ -13,14 +13,20 @@ gradient is ``beta * dKL/dtheta_prior``, and Adam's step for a gradient ``beta *
 The adaptive beta falls below 1e-8 on the maze, and with PyTorch's default ``eps=1e-8`` the prior's
 steps then shrink towards zero while the posterior and the decoder keep learning.
 
-- ``"unit"`` (the default): the regulariser's gradient is that of
-  ``beta * KL(q || sg(p)) + KL(sg(q) || p)`` (``sg`` = stop-gradient), its value the paper's
-  ``beta * KL``. The KL, the beta step (Eq. 3) and the gradients of the posterior and of the
-  decoder are exactly the paper's; the prior gets ``dKL/dtheta_prior``
-  without the factor beta. Under Adam this is the paper's update with the prior's epsilon no
-  longer divided by beta, the same step wherever ``beta * |g| >> eps``. (Separate weights on the
-  two sides of a KL are established practice, e.g. DreamerV2's KL balancing.)
-- ``"beta"``: the paper's loss as written, ``beta * KL(q || p)`` (the authors' numerics).
+- ``"beta"`` (the default): the paper's loss as written, ``beta * KL(q || p)`` (the authors'
+  numerics).
+- ``"unit"``: the regulariser's gradient is that of ``beta * KL(q || sg(p)) + KL(sg(q) || p)``
+  (``sg`` = stop-gradient), its value the paper's ``beta * KL``. The KL, the beta step (Eq. 3)
+  and the gradients of the posterior and of the decoder are exactly the paper's; the prior gets
+  ``dKL/dtheta_prior`` without the factor beta. Under Adam this is the paper's update with the
+  prior's epsilon no longer divided by beta, the same step wherever ``beta * |g| >> eps``.
+  (Separate weights on the two sides of a KL are established practice, e.g. DreamerV2's KL
+  balancing.)
+
+``"unit"`` was briefly the default during 0.2.0's development. On the maze at Adam's default
+epsilon (2 seeds each, 2M env steps) the paper's ``"beta"`` solved both seeds and kept the
+solution while ``"unit"`` solved one and lost it, so the paper's numerics are the default again
+and ``"unit"`` is an option (docs/results.md holds the runs).
 """
 
 from __future__ import annotations
@@ -34,8 +40,8 @@ from stable_baselines3.common.type_aliases import Schedule, TensorDict
 
 from sb3_vlog.common.latent import AdaptiveBeta, DiagGaussian, gaussian_kl
 
-PRIOR_KL_SCALES = ("unit", "beta")
-"""The choices of ``prior_kl_scale``: the prior's KL gradient without beta (default), or times beta (the paper's)."""
+PRIOR_KL_SCALES = ("beta", "unit")
+"""The choices of ``prior_kl_scale``: the prior's KL gradient times beta (the paper's, default), or without beta."""
 
 LEGACY_PRIOR_KL_SCALE = "beta"
 """What a model saved before ``prior_kl_scale`` existed was trained with (the paper's loss)."""
@@ -45,8 +51,8 @@ def check_prior_kl_scale(value: Any, owner: str) -> str:
     """``value`` if it is one of :data:`PRIOR_KL_SCALES`, else a ``ValueError`` naming the choices."""
     if value not in PRIOR_KL_SCALES:
         raise ValueError(
-            f"{owner}: prior_kl_scale must be 'unit' (the prior's KL gradient without beta, the default) or 'beta' "
-            f"(times beta, the authors' numerics), got {value!r}."
+            f"{owner}: prior_kl_scale must be 'beta' (the paper's beta * KL, the default) or 'unit' (the prior's "
+            f"KL gradient without beta), got {value!r}."
         )
     return str(value)
 
@@ -139,8 +145,8 @@ class VLOGMixin:
             self.prior_kl_scale = LEGACY_PRIOR_KL_SCALE
             warnings.warn(
                 f"{type(self).__name__}: this model was saved before the prior_kl_scale option; it goes on with "
-                "prior_kl_scale='beta' (the paper's beta * KL, with which it was trained). Pass "
-                "prior_kl_scale='unit' to load() to train on with the default.",
+                "prior_kl_scale='beta' (the paper's beta * KL, with which it was trained, and the default). Pass "
+                "prior_kl_scale='unit' to load() to train on with the prior's step without beta.",
                 UserWarning,
                 stacklevel=3,
             )

@@ -33,13 +33,16 @@ class VLOGDQN(VLOGMixin, GuidedDQNBase):
     :param beta_init: initial KL coefficient beta (1e-5)
     :param target_kl: the KL target of the adaptive beta (50 in every task of the paper);
         ``None`` keeps beta fixed at ``beta_init`` (the paper's fixed-beta runs, Fig. 6)
-    :param prior_kl_scale: how the prior encoder's gradient is weighted. ``"unit"`` (default):
-        the regulariser is ``beta * KL(q || sg(p)) + KL(sg(q) || p)``, so the prior gets ``dKL/dtheta``
-        without beta while the KL, beta's step and every other gradient are the paper's; under Adam
-        the prior's effective epsilon is then ``eps``, not ``eps / beta``, and it keeps learning when
-        the adaptive beta falls below Adam's epsilon. ``"beta"``: the paper's ``beta * KL(q || p)``
-        as the authors compute it (the prior's steps shrink once beta is below about ``eps``).
-        With ``max_grad_norm`` set, the prior's larger gradient counts in the clipped norm.
+    :param prior_kl_scale: how the prior encoder's gradient is weighted. ``"beta"`` (default):
+        the paper's ``beta * KL(q || p)`` as the authors compute it; under Adam the prior's
+        effective epsilon is ``eps / beta``, so its steps shrink once beta falls below about
+        ``eps``. ``"unit"``: the regulariser is ``beta * KL(q || sg(p)) + KL(sg(q) || p)``, so the
+        prior gets ``dKL/dtheta`` without beta while the KL, beta's step and every other gradient
+        are the paper's (the prior's effective epsilon is ``eps`` at any beta). On the maze at
+        Adam's default epsilon, ``"beta"`` solved both seeds run and kept the solution, ``"unit"``
+        solved one and lost it (docs: Results), hence the default.
+        With ``max_grad_norm`` set, the prior's larger gradient under ``"unit"`` counts in the
+        clipped norm.
     {hyperparameters}
     :param _init_setup_model: whether to build the networks at the creation of the instance
     """
@@ -56,7 +59,7 @@ class VLOGDQN(VLOGMixin, GuidedDQNBase):
         env: GymEnv | str,
         beta_init: float = 1e-5,
         target_kl: float | None = 50.0,
-        prior_kl_scale: str = "unit",
+        prior_kl_scale: str = "beta",
         learning_rate: float | Schedule = 1e-4,
         buffer_size: int = 1_000_000,
         learning_starts: int = 50_000,

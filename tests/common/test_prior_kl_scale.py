@@ -1,4 +1,4 @@
-"""The prior's step (``prior_kl_scale``): the default ``"unit"`` gives the prior ``dKL/dtheta`` without beta.
+"""The prior's step (``prior_kl_scale``): ``"unit"`` gives the prior ``dKL/dtheta`` without beta, ``"beta"`` the paper's.
 
 Pinned on both online VLOG algorithms (the KL term lives once, in ``VLOGMixin.kl_term``):
 
@@ -149,9 +149,9 @@ def test_at_beta_1e_20_only_the_default_still_moves_the_prior(algo, scale: str) 
 
 
 def test_the_option_is_checked_saved_and_loaded(algo, tmp_path: Path) -> None:
-    with pytest.raises(ValueError, match=r"prior_kl_scale must be 'unit'.*or 'beta'.*got 'one'"):
+    with pytest.raises(ValueError, match=r"prior_kl_scale must be 'beta'.*or 'unit'.*got 'one'"):
         make(algo, prior_kl_scale="one")
-    assert make(algo).prior_kl_scale == "unit"  # the default
+    assert make(algo).prior_kl_scale == "beta"  # the default: the paper's numerics
     cls = algo[0]
     for scale in ("unit", "beta"):
         make(algo, prior_kl_scale=scale).save(tmp_path / scale)

@@ -24,8 +24,8 @@ steps then shrink towards zero while the posterior and the decoder keep learning
   balancing.)
 
 ``"unit"`` was briefly the default during 0.2.0's development. On the maze at Adam's default
-epsilon (2 seeds each, 2M env steps) the paper's ``"beta"`` solved both seeds and kept the
-solution while ``"unit"`` solved one and lost it, so the paper's numerics are the default again
+epsilon (2 seeds each, 2M env steps) the paper's ``"beta"`` solved both seeds and ended at
+success 1.00 while ``"unit"`` solved one and lost it, so the paper's numerics are the default again
 and ``"unit"`` is an option (docs/results.md holds the runs).
 """
 

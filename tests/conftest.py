@@ -10,7 +10,7 @@ import importlib.util
 import os
 import shutil
 import tempfile
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from pathlib import Path
 from types import ModuleType
 
@@ -40,8 +40,6 @@ def load_script() -> Callable[[str], ModuleType]:
     return _load_script
 
 
-@pytest.fixture(scope="session", autouse=True)
-def _remove_sb3_logdir() -> Iterator[None]:
-    """Removes the folder SB3's default loggers were pointed at, once the worker's tests have run."""
-    yield
+def pytest_unconfigure(config: pytest.Config) -> None:
+    """Removes the folder SB3's default loggers were pointed at (in every process: xdist's controller too)."""
     shutil.rmtree(_SB3_LOGDIR, ignore_errors=True)

@@ -11,7 +11,8 @@ The prior encoder learns only through the KL term. With the paper's loss ``L_Q +
 gradient is ``beta * dKL/dtheta_prior``, and Adam's step for a gradient ``beta * g`` is
 ``lr * m_g / (sqrt(v_g) + eps / beta)``: the prior runs with an effective epsilon of ``eps / beta``.
 The adaptive beta falls below 1e-8 on the maze, and with PyTorch's default ``eps=1e-8`` the prior's
-steps then shrink towards zero while the posterior and the decoder keep learning.
+steps then shrink with beta while the posterior and the decoder keep learning (on the maze VLOG
+still solved both seeds run at beta 1e-10, an effective epsilon of 100).
 
 - ``"beta"`` (the default): the paper's loss as written, ``beta * KL(q || p)`` (the authors'
   numerics).

@@ -39,7 +39,7 @@ class VLOGDQN(VLOGMixin, GuidedDQNBase):
         ``eps``. ``"unit"``: the regulariser is ``beta * KL(q || sg(p)) + KL(sg(q) || p)``, so the
         prior gets ``dKL/dtheta`` without beta while the KL, beta's step and every other gradient
         are the paper's (the prior's effective epsilon is ``eps`` at any beta). On the maze at
-        Adam's default epsilon, ``"beta"`` solved both seeds run, ending at success 1.00, ``"unit"``
+        Adam's default epsilon, ``"beta"`` solved both seeds run, ending at success 1.00; ``"unit"``
         solved one and lost it (docs: Results), hence the default.
         With ``max_grad_norm`` set, the prior's larger gradient under ``"unit"`` counts in the
         clipped norm.

@@ -126,7 +126,7 @@ def test_one_adam_step_is_the_papers_where_beta_times_gradient_dwarfs_eps(algo, 
 
 
 @pytest.mark.parametrize("scale", ["unit", "beta"])
-def test_at_beta_1e_20_only_the_default_still_moves_the_prior(algo, scale: str) -> None:
+def test_at_beta_1e_20_only_unit_still_moves_the_prior(algo, scale: str) -> None:
     """A fixed posterior, beta 1e-20: 300 Adam steps on the KL term alone lower it under "unit", not under "beta"."""
     model = make(algo, beta_init=1e-20, target_kl=None, learning_rate=1e-3, prior_kl_scale=scale)
     data = batch(model, n=64)

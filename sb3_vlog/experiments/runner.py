@@ -2,7 +2,8 @@
 
 A run directory holds::
 
-    config.json          what was run (env, method, seed, steps, hyperparameters)
+    config.json          what was run (env, method, seed, steps, the hyperparameters given and
+                         every setting the model was built with, package versions)
     monitor.csv          training episodes (SB3 Monitor)
     evaluations.npz      periodic evaluations (SB3 EvalCallback: timesteps, results, successes)
     tb/                  TensorBoard logs
@@ -13,10 +14,12 @@ A run directory holds::
 from __future__ import annotations
 
 import contextlib
+import inspect
 import json
 import time
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import asdict, dataclass, field
+from enum import Enum
 from pathlib import Path
 from typing import Any
 
@@ -150,6 +153,10 @@ def build_model(
 
 
 def _jsonable(value: Any) -> Any:
+    if isinstance(value, Enum):
+        return _jsonable(value.value)
+    if isinstance(value, tuple) and hasattr(value, "_asdict"):  # a NamedTuple, e.g. SB3's TrainFreq
+        return _jsonable(value._asdict())
     if isinstance(value, dict):
         return {k: _jsonable(v) for k, v in value.items()}
     if isinstance(value, list | tuple):
@@ -159,6 +166,44 @@ def _jsonable(value: Any) -> Any:
     if isinstance(value, int | float | str | bool) or value is None:
         return value
     return repr(value)
+
+
+_NOT_SETTINGS = frozenset({"self", "policy", "env", "tensorboard_log", "verbose", "device", "seed", "_init_setup_model"})
+
+
+def resolved_settings(model: BaseAlgorithm) -> dict[str, Any]:
+    """
+    Every setting ``model`` was built with, as plain JSON values: each argument of its class's
+    constructor that it keeps as an attribute (defaults included, so a run says what it ran even
+    when a package default changes later), and its optimizer's class and arguments (e.g. Adam's
+    ``eps``).
+
+    :param model: a built model
+    :return: ``{"hyperparams": {...}, "optimizer": {"class": ..., **arguments}}``
+    """
+    names = [name for name in inspect.signature(type(model).__init__).parameters if name not in _NOT_SETTINGS]
+    settings = {name: _jsonable(getattr(model, name)) for name in names if hasattr(model, name)}
+    optimizer = getattr(model.policy, "optimizer", None)
+    described: dict[str, Any] = {}
+    if optimizer is not None:
+        described = {"class": type(optimizer).__name__, **_jsonable(dict(optimizer.defaults))}
+    return {"hyperparams": settings, "optimizer": described}
+
+
+def package_versions() -> dict[str, str]:
+    """The versions of sb3_vlog, Stable-Baselines3, PyTorch, Gymnasium and NumPy in this process."""
+    import stable_baselines3
+    import torch
+
+    from sb3_vlog.version import __version__
+
+    return {
+        "sb3_vlog": __version__,
+        "stable_baselines3": stable_baselines3.__version__,
+        "torch": torch.__version__,
+        "gymnasium": gym.__version__,
+        "numpy": np.__version__,
+    }
 
 
 def run_experiment(
@@ -449,6 +494,8 @@ def _prepare_run(
             n_eval_episodes=n_eval_episodes,
             checkpoint_freq=checkpoint_freq,
             eval_protocols=list(protocols),
+            resolved=resolved_settings(model),  # what the defaults of the day were; a resume reads none of it
+            versions=package_versions(),
         )
         write_json(out / "config.json", _jsonable(config))
 

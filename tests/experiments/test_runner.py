@@ -87,7 +87,16 @@ def test_train_and_plot_commands(tmp_path: Path, capsys: pytest.CaptureFixture) 
             for name in ("config.json", "monitor.csv", "evaluations.npz", "model.zip", "result.json"):
                 assert (out / name).exists(), name
             assert list((out / "tb").iterdir())
-            assert json.loads((out / "config.json").read_text())["hyperparams"]["learning_starts"] == 50
+            config = json.loads((out / "config.json").read_text())
+            assert config["hyperparams"]["learning_starts"] == 50
+            # every setting the model ran with, the package defaults included, and the versions
+            resolved = config["resolved"]["hyperparams"]
+            assert resolved["learning_starts"] == 50 and resolved["gamma"] == 0.995
+            assert resolved["train_freq"]["unit"] == "step" and isinstance(resolved["train_freq"]["frequency"], int)
+            assert resolved.get("prior_kl_scale") == ("beta" if algo == "vlog" else None)
+            assert config["resolved"]["optimizer"]["class"] == "Adam"
+            assert config["resolved"]["optimizer"]["eps"] == 1e-8
+            assert set(config["versions"]) == {"sb3_vlog", "stable_baselines3", "torch", "gymnasium", "numpy"}
     assert "vlog on sb3_vlog/OracleHintBandit-v0 (seed 1, 150 steps): final return" in capsys.readouterr().out
     runs = find_runs([tmp_path / "runs"])
     assert sorted((r.algo, r.seed) for r in runs) == [("baseline", 0), ("baseline", 1), ("vlog", 0), ("vlog", 1)]

@@ -45,6 +45,7 @@ import numpy as np
 
 from sb3_vlog.commands.parsing import CommandParser, add_jobs, add_seeds, add_threads, positive_int
 from sb3_vlog.common.settings import parse_assignments
+from sb3_vlog.experiments.archive import archive_runs, open_monitor
 from sb3_vlog.experiments.checkpoint import has_checkpoint
 from sb3_vlog.experiments.parallel import RunRequest, run_many
 from sb3_vlog.experiments.plotting import (
@@ -90,8 +91,8 @@ say how it smoothed Fig. 2B): 5, or 100,000 env steps at the paper's evaluation 
 
 
 def episode_lengths(run_dir: Path) -> list[int]:
-    """The lengths of a run's training episodes, from its monitor.csv."""
-    with open(run_dir / "monitor.csv") as f:
+    """The lengths of a run's training episodes, from its monitor.csv (or an archived monitor.csv.gz)."""
+    with open_monitor(run_dir) as f:
         return [int(row["l"]) for row in csv.DictReader(line for line in f if not line.startswith("#"))]
 
 
@@ -386,6 +387,13 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--resume", action="store_true", help="continue the unfinished runs below --out")
     parser.add_argument(
+        "--archive",
+        default=None,
+        metavar="DIR",
+        help="only copy the history of every run below --out (config, evaluations, train stats, monitor.csv "
+        "gzipped; no weights or replay buffer) to the same place below DIR, which --report reads as it reads --out",
+    )
+    parser.add_argument(
         "--label-by",
         choices=("algo", "dir"),
         default="algo",
@@ -423,6 +431,10 @@ def main() -> None:
     if args.report:
         variants = [Path(v) for v in args.variants]
         report(out, args.max_episode_steps, args.label_by, variants, args.reference, args.smooth)
+        return
+    if args.archive is not None:
+        archived = archive_runs(out, args.archive)
+        print(f"archived the history of {len(archived)} runs below {out} to {args.archive}")
         return
     if args.resume:
         requests = []

@@ -127,3 +127,35 @@ def test_only_a_vlog_model_has_a_posterior_latent(tmp_path: Path) -> None:
         maze_latents(load_run_model(run), posterior=True)
     path = plot_maze_latent_map([run], tmp_path / "map.png")  # its latent layer only
     assert path.stat().st_size > 1000
+
+
+def test_an_archive_holds_no_weights_and_reports_what_the_runs_report(
+    tmp_path: Path, load_script, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from sb3_vlog.experiments.archive import archive_runs
+
+    maze = load_script("benchmarks/maze.py")
+    make_runs(tmp_path / "runs")
+    src = tmp_path / "runs" / "main"
+    weights = src / "vlog" / "seed_0" / "checkpoint"
+    weights.mkdir()
+    (weights / "replay_buffer.pkl").write_bytes(b"x" * 10_000)
+    (src / "vlog" / "seed_0" / "result.json").write_text('{"wall_time_s": 7200.0}')
+    with open(src / "baseline" / "seed_1" / "monitor.csv", "a") as f:  # more episodes: counts must follow
+        f.write("2,40,0\n3,60,0\n")
+    with pytest.raises(ValueError, match="lies inside the runs"):
+        archive_runs(src, src / "archive")
+    archived = archive_runs(src, tmp_path / "archive")
+    assert len(archived) == 5  # VLOG and the Baseline, seeds 0-1, and AsymmetricPPO
+    files = {p.relative_to(tmp_path / "archive").as_posix() for p in (tmp_path / "archive").rglob("*") if p.is_file()}
+    assert "vlog/seed_0/result.json" in files and "baseline/seed_1/result.json" not in files
+    assert not any("checkpoint" in f or f.endswith("monitor.csv") for f in files)
+    assert maze.training_episodes(tmp_path / "archive" / "baseline" / "seed_1", 5000) == (3, 4, 5200)
+    capsys.readouterr()
+    maze.report(src, 5000)
+    from_runs = (src / "maze_tables.csv").read_text()
+    maze.report(tmp_path / "archive", 5000)
+    assert (tmp_path / "archive" / "maze_tables.csv").read_text() == from_runs
+    assert archive_runs(src, tmp_path / "archive") == archived  # again: the newer history replaces the old
+    with pytest.raises(ValueError, match="no runs"):
+        archive_runs(tmp_path / "archive" / "vlog" / "seed_0" / "nothing", tmp_path / "elsewhere")

@@ -1,8 +1,9 @@
 """A run's history without its weights: what a report reads, small enough to keep beside the docs.
 
-A run directory (:mod:`sb3_vlog.experiments.runner`) holds its history (``config.json``,
-``evaluations.npz``, ``train_stats.csv``, ``monitor.csv``, ``result.json``) beside its weights and
-replay buffer (``model.zip``, ``checkpoint/``: megabytes to gigabytes). :func:`archive_runs` copies
+A run directory (written by :func:`~sb3_vlog.experiments.runner.run_experiment`) holds its
+history (``config.json``, ``evaluations.npz``, ``train_stats.csv``, ``monitor.csv``,
+``result.json``) beside its weights and replay buffer (``model.zip``, ``checkpoint/``: megabytes
+to gigabytes). :func:`archive_runs` copies
 the history of every run below a directory into another with the same layout, ``monitor.csv``
 gzipped, so tables and learning curves can be made again where the weights are gone (the latent
 figures need a model and leave such runs out). :func:`open_monitor` reads either form.

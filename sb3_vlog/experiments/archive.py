@@ -16,12 +16,15 @@ import shutil
 from pathlib import Path
 from typing import IO
 
+from sb3_vlog.experiments.plotting import find_runs
+from sb3_vlog.experiments.runner import RUN_FILES
+
 __all__ = ["HISTORY_FILES", "MONITOR", "archive_runs", "open_monitor"]
 
-HISTORY_FILES = ("config.json", "evaluations.npz", "train_stats.csv", "result.json")
-"""The files of a run's history copied as they are (those a run has: a cut run has no ``result.json``)."""
 MONITOR = "monitor.csv"
 """The training episodes, archived gzipped as ``monitor.csv.gz``."""
+HISTORY_FILES = tuple(name for name in RUN_FILES if name not in ("model.zip", MONITOR))
+"""The files of a run's history copied as they are (those a run has: a cut run has no ``result.json``)."""
 
 
 def open_monitor(run_dir: str | Path) -> IO[str]:
@@ -48,18 +51,17 @@ def archive_runs(src: str | Path, dst: str | Path) -> list[Path]:
     :param src: a directory of runs (e.g. ``runs/maze/defaults``)
     :param dst: where the histories go; must not lie inside ``src``
     :return: the archived run directories below ``dst``
-    :raises ValueError: if ``dst`` lies inside ``src`` (an archive must not archive itself) or no
-        run is found below ``src``
+    :raises ValueError: if ``dst`` lies inside ``src`` (an archive must not archive itself), or as
+        :func:`~sb3_vlog.experiments.plotting.find_runs` does: no run below ``src``, or one that
+        cannot be read
     """
     src, dst = Path(src).resolve(), Path(dst).resolve()
     if dst == src or src in dst.parents:
         raise ValueError(f"the archive {dst} lies inside the runs it archives ({src}); give a directory outside it.")
-    runs = sorted(p.parent for p in src.rglob("config.json") if (p.parent / "evaluations.npz").is_file())
-    runs = [run for run in runs if "checkpoint" not in run.relative_to(src).parts]
-    if not runs:
-        raise ValueError(f"no runs (config.json + evaluations.npz) below {src}: nothing to archive.")
+    if not src.is_dir():
+        raise ValueError(f"no runs below {src}: it does not exist; nothing to archive.")
     written = []
-    for run in runs:
+    for run in sorted(curve.run_dir.resolve() for curve in find_runs([src])):
         target = dst / run.relative_to(src)
         target.mkdir(parents=True, exist_ok=True)
         for name in HISTORY_FILES:

@@ -1,10 +1,13 @@
-"""Hyperparameter settings as the commands take them: ``key=value`` assignments and nested merges."""
+"""Hyperparameter settings: ``key=value`` assignments, nested merges, and the plain JSON values runs record."""
 
 from __future__ import annotations
 
 import ast
 from collections.abc import Callable, Iterable
+from enum import Enum
 from typing import Any
+
+import numpy as np
 
 from sb3_vlog.common.torch_layers import MahjongCNN, MinAtarCNN, MLPEncoder
 
@@ -45,3 +48,34 @@ def merge(base: dict[str, Any], override: dict[str, Any]) -> dict[str, Any]:
         else:
             out[key] = value
     return out
+
+
+def to_json_value(value: Any, qualified_types: bool = False) -> Any:
+    """
+    ``value`` as plain JSON data, for the settings a run or a study records: dicts (keys as
+    strings), lists (from lists and tuples), numbers, strings, booleans and ``None`` as they are;
+    an ``Enum`` as its value, a ``NamedTuple`` (e.g. SB3's ``TrainFreq``) as a dict of its fields,
+    a NumPy scalar as its Python number, a class by its name, a function by its ``__name__``, and
+    anything else by its ``repr``.
+
+    :param value: the value to record
+    :param qualified_types: name a class ``module:qualname`` (what
+        :func:`sb3_vlog.offline.models.model_class_of` imports) instead of its bare name
+    """
+    if isinstance(value, Enum):
+        return to_json_value(value.value, qualified_types)
+    if isinstance(value, tuple) and hasattr(value, "_asdict"):
+        return to_json_value(value._asdict(), qualified_types)
+    if isinstance(value, dict):
+        return {str(k): to_json_value(v, qualified_types) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [to_json_value(v, qualified_types) for v in value]
+    if isinstance(value, type):
+        return f"{value.__module__}:{value.__qualname__}" if qualified_types else value.__name__
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, int | float | str | bool) or value is None:
+        return value
+    if callable(value) and hasattr(value, "__name__"):
+        return value.__name__
+    return repr(value)

@@ -19,7 +19,6 @@ import json
 import time
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import asdict, dataclass, field
-from enum import Enum
 from pathlib import Path
 from typing import Any
 
@@ -33,7 +32,7 @@ from stable_baselines3.common.utils import get_device
 from stable_baselines3.common.vec_env import DummyVecEnv
 
 from sb3_vlog.common.save_util import write_json
-from sb3_vlog.common.settings import merge
+from sb3_vlog.common.settings import merge, to_json_value
 from sb3_vlog.experiments.checkpoint import (
     CHECKPOINT_DIRS,
     RunCheckpoint,
@@ -152,22 +151,6 @@ def build_model(
     )
 
 
-def _jsonable(value: Any) -> Any:
-    if isinstance(value, Enum):
-        return _jsonable(value.value)
-    if isinstance(value, tuple) and hasattr(value, "_asdict"):  # a NamedTuple, e.g. SB3's TrainFreq
-        return _jsonable(value._asdict())
-    if isinstance(value, dict):
-        return {k: _jsonable(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_jsonable(v) for v in value]
-    if isinstance(value, type):
-        return value.__name__
-    if isinstance(value, int | float | str | bool) or value is None:
-        return value
-    return repr(value)
-
-
 _NOT_SETTINGS = frozenset({"self", "policy", "env", "tensorboard_log", "verbose", "device", "seed", "_init_setup_model"})
 
 
@@ -182,11 +165,11 @@ def resolved_settings(model: BaseAlgorithm) -> dict[str, Any]:
     :return: ``{"hyperparams": {...}, "optimizer": {"class": ..., **arguments}}``
     """
     names = [name for name in inspect.signature(type(model).__init__).parameters if name not in _NOT_SETTINGS]
-    settings = {name: _jsonable(getattr(model, name)) for name in names if hasattr(model, name)}
+    settings = {name: to_json_value(getattr(model, name)) for name in names if hasattr(model, name)}
     optimizer = getattr(model.policy, "optimizer", None)
     described: dict[str, Any] = {}
     if optimizer is not None:
-        described = {"class": type(optimizer).__name__, **_jsonable(dict(optimizer.defaults))}
+        described = {"class": type(optimizer).__name__, **to_json_value(dict(optimizer.defaults))}
     return {"hyperparams": settings, "optimizer": described}
 
 
@@ -497,7 +480,7 @@ def _prepare_run(
             resolved=resolved_settings(model),  # what the defaults of the day were; a resume reads none of it
             versions=package_versions(),
         )
-        write_json(out / "config.json", _jsonable(config))
+        write_json(out / "config.json", to_json_value(config))
 
     evaluation = PaperEvalCallback(
         eval_env, freq, seed=seed + 10_000, log_path=out, protocols=protocols, total_timesteps=steps

@@ -9,9 +9,9 @@ import shutil
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 from stable_baselines3.common.utils import get_device
 
+from sb3_vlog.common.settings import to_json_value
 from sb3_vlog.mahjong.dataset import MahjongDataset
 from sb3_vlog.offline.models import OFFLINE_CONFIG_KEY, make_offline_model, offline_hyperparams
 from sb3_vlog.offline.objectives import OBJECTIVE_KEYS, make_objective
@@ -86,20 +86,6 @@ def split_hyperparams(objective: str, hyperparams: dict[str, Any]) -> tuple[dict
         else:
             objective_hp[key] = value
     return algo_hp, objective_hp
-
-
-def _jsonable(value: Any) -> Any:
-    if isinstance(value, dict):
-        return {str(k): _jsonable(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_jsonable(v) for v in value]
-    if isinstance(value, type):
-        return f"{value.__module__}:{value.__qualname__}"
-    if isinstance(value, np.generic):
-        return value.item()
-    if isinstance(value, int | float | str | bool) or value is None:
-        return value
-    return repr(value)
 
 
 def run_offline(
@@ -206,12 +192,12 @@ def run_offline(
         "teacher": None if teacher is None else str(teacher),
         "sb3_vlog_version": __version__,
     }
-    setattr(model, OFFLINE_CONFIG_KEY, _jsonable(config))  # saved with the model: how it was trained
+    setattr(model, OFFLINE_CONFIG_KEY, to_json_value(config, qualified_types=True))  # saved with the model: how it was trained
     if out is not None:
         remove_run(out)  # a previous run (overwrite=True), once the new one is ready to start
         out.mkdir(parents=True, exist_ok=True)
         full = {**config, "hyperparams": offline_hyperparams(algo, algo_hp)}
-        (out / "config.json").write_text(json.dumps(_jsonable(full), indent=2))
+        (out / "config.json").write_text(json.dumps(to_json_value(full, qualified_types=True), indent=2))
     return _trainer_of(config, model, ds, objective_obj, out, progress_bar, verbose).train(steps)
 
 

@@ -12,7 +12,7 @@ import numpy as np
 import optuna
 from stable_baselines3.common.vec_env import DummyVecEnv
 
-from sb3_vlog.common.settings import merge
+from sb3_vlog.common.settings import merge, to_json_value
 from sb3_vlog.experiments.runner import ExperimentResult, default_eval_freq, make_env, run_experiment
 from sb3_vlog.tune.callbacks import TrialEvalCallback
 from sb3_vlog.tune.envs import import_env_modules, register_toy_envs
@@ -250,18 +250,8 @@ class SearchObjective:
         if overridden:
             trial.set_user_attr("overridden_by_hp", overridden)
         hyperparams = merge(sampled, fixed)
-        trial.set_user_attr("hyperparams", _jsonable(hyperparams))
+        trial.set_user_attr("hyperparams", to_json_value(hyperparams))
         runs = run_seeds(
             trial, self.config, hyperparams, prune=True, device=self.device, progress_bar=self.progress_bar, run_fn=self.run_fn
         )
         return record_results(trial, runs, self.config.metric)
-
-
-def _jsonable(value: Any) -> Any:
-    if isinstance(value, dict):
-        return {k: _jsonable(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_jsonable(v) for v in value]
-    if isinstance(value, int | float | str | bool) or value is None:
-        return value
-    return getattr(value, "__name__", repr(value))

@@ -11,6 +11,7 @@ from typing import Any
 
 from stable_baselines3.common.utils import get_device
 
+from sb3_vlog.common.save_util import write_json
 from sb3_vlog.common.settings import to_json_value
 from sb3_vlog.mahjong.dataset import MahjongDataset
 from sb3_vlog.offline.models import OFFLINE_CONFIG_KEY, make_offline_model, offline_hyperparams
@@ -192,12 +193,13 @@ def run_offline(
         "teacher": None if teacher is None else str(teacher),
         "sb3_vlog_version": __version__,
     }
-    setattr(model, OFFLINE_CONFIG_KEY, to_json_value(config, qualified_types=True))  # saved with the model: how it was trained
+    recorded = to_json_value(config, qualified_types=True)
+    setattr(model, OFFLINE_CONFIG_KEY, recorded)  # saved with the model: how it was trained
     if out is not None:
         remove_run(out)  # a previous run (overwrite=True), once the new one is ready to start
         out.mkdir(parents=True, exist_ok=True)
-        full = {**config, "hyperparams": offline_hyperparams(algo, algo_hp)}
-        (out / "config.json").write_text(json.dumps(to_json_value(full, qualified_types=True), indent=2))
+        hyperparams = to_json_value(offline_hyperparams(algo, algo_hp), qualified_types=True)
+        write_json(out / "config.json", {**recorded, "hyperparams": hyperparams})
     return _trainer_of(config, model, ds, objective_obj, out, progress_bar, verbose).train(steps)
 
 

@@ -28,7 +28,8 @@ models (``best_model.zip``):
   with BC (which OPD does not use) the Baseline in OPD's place.
 
 Each step prints the command it runs, so the study can be redone by hand. ``--stage train``
-trains only, ``--stage tables`` only makes the tables (every run must have finished).
+trains only, ``--stage tables`` only makes the tables (every run must have finished);
+``--methods`` keeps only some methods' runs and the tables that need no other.
 
     python benchmarks/mahjong_tables.py --dataset tenhou_ds --out runs/mahjong --jobs 2
     python benchmarks/mahjong_tables.py --dataset tenhou_ds --out runs/mahjong --jobs 2 \\
@@ -81,15 +82,15 @@ class Run(NamedTuple):
         return Run("oracle", "cql", self.seed) if self.algo == "opd" else None
 
 
-def plan(objectives: list[str], seeds: list[int], oracle_seeds: list[int]) -> list[Run]:
-    """Every run of the study, teachers before their students."""
+def plan(objectives: list[str], seeds: list[int], oracle_seeds: list[int], methods: list[str] | None = None) -> list[Run]:
+    """Every run of the study (of ``methods`` only, when given), teachers before their students."""
     runs = []
     for objective in objectives:
         runs += [Run(algo, objective, seed) for algo in ("vlog", "baseline") for seed in seeds]
         runs += [Run(algo, objective, seed) for algo in ("oracle", "suphx") for seed in oracle_seeds]
     if "cql" in objectives:
         runs += [Run("opd", "cql", seed) for seed in oracle_seeds]
-    return runs
+    return [run for run in runs if methods is None or run.algo in methods]
 
 
 def best_model(out: Path, run: Run) -> Path:
@@ -182,14 +183,19 @@ def table_commands(args: argparse.Namespace, runs: list[Run]) -> list[list[str]]
         models = {
             algo: [str(best_model(out, r)) for r in runs if r.algo == algo and r.objective == objective] for algo in NAMES
         }
-        cmds.append(
-            ["sb3-vlog", "mahjong", "table1", "--tested", *models["vlog"], "--reference", *models["baseline"],
-             "--tested-name", f"VLOG {objective.upper()}", "--reference-name", f"Baseline {objective.upper()}",
-             "--deals", str(args.table1_deals), "--out", str(out / f"table1_{objective}"), *arena]
-        )  # fmt: skip
+        if not (models["vlog"] and models["baseline"]):
+            print(f"Table 1 {objective.upper()} skipped: it needs VLOG and the Baseline in --methods", flush=True)
+        else:
+            cmds.append(
+                ["sb3-vlog", "mahjong", "table1", "--tested", *models["vlog"], "--reference", *models["baseline"],
+                 "--tested-name", f"VLOG {objective.upper()}", "--reference-name", f"Baseline {objective.upper()}",
+                 "--deals", str(args.table1_deals), "--out", str(out / f"table1_{objective}"), *arena]
+            )  # fmt: skip
         four = table2_methods(objective)
         n = min(len(models[algo]) for algo in four)
         if n == 0:
+            names = ", ".join(NAMES[algo] for algo in four)
+            print(f"Table 2 {objective.upper()} skipped: it needs {names} in --methods", flush=True)
             continue
         methods = [part for algo in four for part in ("--method", f"{NAMES[algo]} {objective.upper()}", *models[algo][:n])]
         cmds.append(
@@ -241,6 +247,14 @@ def build_parser() -> argparse.ArgumentParser:
         help="seeds of the Oracle, Suphx-style and OPD-style methods",
     )
     parser.add_argument(
+        "--methods",
+        nargs="+",
+        choices=list(NAMES),
+        default=list(NAMES),
+        metavar="METHOD",
+        help=f"train and tabulate only these methods ({', '.join(NAMES)}); a table that needs another is skipped",
+    )
+    parser.add_argument(
         "--steps", type=positive_int, default=20_000, help="gradient steps per run, the ceiling of early stopping"
     )
     parser.add_argument(
@@ -265,7 +279,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if not args.dataset.is_dir():
         parser.error(f"--dataset {args.dataset}: no such dataset directory (build it with sb3-vlog mahjong build-dataset)")
-    runs = plan(args.objectives, args.seeds, args.oracle_seeds)
+    runs = plan(args.objectives, args.seeds, args.oracle_seeds, args.methods)
     failures = train(args, runs) if args.stage in ("all", "train") else []
     if args.stage in ("all", "tables") and not failures:
         failures = tables(args, runs)

@@ -37,6 +37,28 @@ def test_plan_and_commands(load_script, tmp_path: Path) -> None:
     assert "opd" not in bench.table2_methods("bc")
 
 
+def test_methods_restrict_the_runs_and_the_tables(load_script, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    bench = load_script("benchmarks/mahjong_tables.py")
+    runs = bench.plan(["cql"], [0, 1, 2], [0], ["vlog", "baseline"])
+    assert [r.name for r in runs] == [f"{a}_cql_s{s}" for a in ("vlog", "baseline") for s in (0, 1, 2)]
+    assert [r.name for r in bench.plan(["bc", "cql"], [0], [0], ["opd"])] == ["opd_cql_s0"]
+    args = bench.build_parser().parse_args(
+        ["--dataset", str(tmp_path), "--out", str(tmp_path), "--objectives", "cql", "--methods", "vlog", "baseline"]
+    )
+    assert args.methods == ["vlog", "baseline"]
+    cmds = bench.table_commands(args, runs)
+    kinds = [cmd[2] for cmd in cmds]
+    assert kinds == ["accuracy-table", "accuracy-table", "curves", "table1"]
+    table1 = cmds[-1]
+    assert table1.count("--tested") == 1 and len(table1[table1.index("--tested") + 1 : table1.index("--reference")]) == 3
+    assert "Table 2 CQL skipped: it needs Oracle, Suphx, OPD, VLOG in --methods" in capsys.readouterr().out
+    cmds = bench.table_commands(args, bench.plan(["cql"], [0], [0], ["vlog", "oracle", "suphx", "opd"]))
+    assert [cmd[2] for cmd in cmds][3:] == ["table2"]  # no Baseline: no Table 1
+    assert "Table 1 CQL skipped" in capsys.readouterr().out
+    with pytest.raises(SystemExit):
+        bench.build_parser().parse_args(["--dataset", "d", "--out", "o", "--methods", "dqn"])
+
+
 def test_tiny_study(load_script, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     from sb3_vlog.mahjong.selfplay import generate_selfplay_dataset
 

@@ -184,7 +184,8 @@ def run_arena(
     :param loader: how to load model paths (``"module:function"`` or a callable, e.g.
         :func:`sb3_vlog.offline.load_arena_player`; default :data:`DEFAULT_LOADER`)
     :param progress: show a progress bar
-    :param torch_threads: torch threads per worker (``None`` leaves torch's default)
+    :param torch_threads: torch threads per worker, and of this process while it plays the matches itself
+        (``workers=1``; its count is put back afterwards); ``None`` leaves torch's default
     :param duplicate: play every deal in every seating (matches ``6 d .. 6 d + 5`` of two players,
         ``24 d .. 24 d + 23`` of four, share the walls of deal ``d``), so that the luck of the deal
         falls on every player alike and the matches pair by deal
@@ -222,11 +223,14 @@ def run_arena(
     if n_workers < 1:
         raise ValueError(f"workers must be at least 1, got {workers}.")
     bar = tqdm(total=n_matches, desc="matches", unit="match", disable=not progress)
-    if n_workers == 1:
+    if n_workers == 1:  # in this process: its torch threads and random states are put back afterwards
+        import torch
+
         saved = dict(_WORKER)
         rng_states = _rng_states()
+        threads = torch.get_num_threads()
         try:
-            _init_worker(list(players), loader, None)
+            _init_worker(list(players), loader, torch_threads)
             for task in tasks:
                 result.matches.append(_run_match(task))
                 bar.update(1)
@@ -234,6 +238,7 @@ def run_arena(
             _WORKER.clear()
             _WORKER.update(saved)
             _restore_rng_states(rng_states)
+            torch.set_num_threads(threads)
     else:
         from sb3_vlog.mahjong.builder import pool_context
 

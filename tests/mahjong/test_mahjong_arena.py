@@ -121,6 +121,30 @@ def test_results_do_not_depend_on_workers() -> None:
     assert any(not np.array_equal(a.payoffs, b.payoffs) for a, b in zip(one.matches, other.matches, strict=True))
 
 
+def test_one_worker_plays_with_torch_threads_and_puts_them_back() -> None:
+    """In this process (``workers=1``) the matches run with ``torch_threads`` (torch's default
+    count beside busy cores made them 8 times slower), and the caller's count is restored."""
+    import torch
+
+    seen: list[int] = []
+
+    def recording(obs, mask):  # type: ignore[no-untyped-def]
+        seen.append(torch.get_num_threads())
+        return never_win(obs, mask)
+
+    before = torch.get_num_threads()
+    try:
+        torch.set_num_threads(3)
+        run_arena([recording, "random"], n_matches=1, hands_per_match=1, workers=1, torch_threads=1, progress=False)
+        assert seen and set(seen) == {1}
+        assert torch.get_num_threads() == 3
+        seen.clear()
+        run_arena([recording, "random"], n_matches=1, hands_per_match=1, workers=1, torch_threads=None, progress=False)
+        assert set(seen) == {3}
+    finally:
+        torch.set_num_threads(before)
+
+
 def test_hand_win_and_deal_in_bookkeeping() -> None:
     r = run_arena([greedy, never_win, never_win, never_win], n_matches=6, hands_per_match=8, workers=1, progress=False)
     per = r.per_match()

@@ -15,7 +15,7 @@ import pytest
 def test_ctrl_c_keeps_finished_runs_and_the_rest_resume(tmp_path: Path) -> None:
     out = tmp_path / "runs"
     cli = [sys.executable, "-m", "sb3_vlog.commands", "train"]
-    args = ["--env", "sb3_vlog/Maze-v0", "--algo", "vlog", "baseline", "--seeds", "0", "--jobs", "1", "--steps", "12000"]
+    args = ["--env", "sb3_vlog/Maze-v0", "--algo", "vlog", "baseline", "--seeds", "0", "--jobs", "1", "--steps", "3000"]
     args += ["--eval-freq", "500", "--eval-episodes", "2", "--no-progress", "--out", str(out)]
     args += ["--hp", "learning_starts=300", "policy_kwargs.hidden_size=16", "--env-kwargs", "max_episode_steps=100"]
     # a new session, as a terminal's process group: SIGINT reaches the command and its workers
@@ -39,9 +39,9 @@ def test_ctrl_c_keeps_finished_runs_and_the_rest_resume(tmp_path: Path) -> None:
     # --resume on the parent continues only the unfinished run, to its budget
     resumed = subprocess.run([*cli, "--resume", str(out), "--no-progress"], capture_output=True, text=True, timeout=240)
     assert resumed.returncode == 0, resumed.stdout + resumed.stderr
-    assert "baseline on sb3_vlog/Maze-v0 (seed 0, 12000 steps)" in resumed.stdout
+    assert "baseline on sb3_vlog/Maze-v0 (seed 0, 3000 steps)" in resumed.stdout
     assert "vlog on" not in resumed.stdout
-    assert json.loads((second / "result.json").read_text())["timesteps"][-1] == 12000
+    assert json.loads((second / "result.json").read_text())["timesteps"][-1] == 3000
 
 
 def _children(pid: int) -> list[int]:
